@@ -1,0 +1,1 @@
+"""Dishes: parametric families, loaded meshes, convex decomposition."""

@@ -1,0 +1,1 @@
+"""What a sensor sees: the virtual depth camera and the point cloud."""

@@ -1,0 +1,1 @@
+"""The physics: the sponge body, the press scene, the force-controlled press and its labels."""
