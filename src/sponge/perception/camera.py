@@ -24,7 +24,6 @@ class CameraSpec:
         height: Height of the camera above the dish's highest point (m).
         fov_deg: Vertical field of view (degrees).
         width, height_px: Resolution in pixels.
-        voxel: Voxel size for thinning the raw depth points before normal estimation (m).
         normal_radius: Neighbourhood radius for normal estimation (m).
         normal_neighbours: At most this many neighbours for normal estimation.
     """
@@ -33,7 +32,6 @@ class CameraSpec:
     fov_deg: float = 45.0
     width: int = 640
     height_px: int = 480
-    voxel: float = 0.002
     normal_radius: float = 0.012
     normal_neighbours: int = 30
 
@@ -109,11 +107,8 @@ def capture(dish: Dish, n_points: int = 2048, camera: CameraSpec = CameraSpec())
     visible_area = float(np.sum(distance**2 * pixel_solid_angle / cosine))
 
     cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points))
-    cloud = cloud.voxel_down_sample(camera.voxel)
     cloud.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(camera.normal_radius, camera.normal_neighbours))
     cloud.orient_normals_towards_camera_location(eye)
-    if len(cloud.points) < n_points:
-        raise InputError(f"only {len(cloud.points)} points after thinning; lower --points")
     cloud = cloud.farthest_point_down_sample(n_points)
     normals = np.asarray(cloud.normals)
     normals = normals / np.linalg.norm(normals, axis=1, keepdims=True)

@@ -24,9 +24,9 @@ class PressSpec:
         force_tolerance: Converged when |force - target| is below this fraction of the target ...
         settle_speed: ... and the finger moves slower than this (m/s) ...
         settle_time: ... for this long (s).
-        contact_force: Contact is made when the net force exceeds this (N).
+        contact_force: Contact is made when the net force exceeds this (N; half the target if lower).
         clearance: Start gap between the sponge and the highest surface under it (m).
-        start_reach: Surfaces higher than this above the contact point are ignored for the start (m).
+        start_reach: A press whose free start lies higher than this above its point is blocked (m).
         approach_timeout: Seconds allowed to make contact.
         max_time: Simulated seconds allowed for the whole press.
         max_penetration: A press that sinks deeper than this into the dish fails (m).
@@ -39,7 +39,7 @@ class PressSpec:
     settle_time: float = 0.06
     contact_force: float = 1.0
     clearance: float = 0.003
-    start_reach: float = 0.05
+    start_reach: float = 0.08
     approach_timeout: float = 1.0
     max_time: float = 2.5
     max_penetration: float = 0.003
@@ -143,19 +143,26 @@ def _barycentric(corners: np.ndarray, point: np.ndarray) -> np.ndarray:
     return weights / total if total > 0 else np.full(len(corners), 1 / len(corners))
 
 
-def start_height(scene: PressScene, rotation: np.ndarray, translation: np.ndarray, reach: float) -> float:
-    """Height of the sponge's bottom face at the start: above every surface point under it that faces it.
+def start_height(scene: PressScene, rotation: np.ndarray, translation: np.ndarray, spec: PressSpec) -> float | None:
+    """Height of the sponge's bottom face at the start, or None when there is no free start in reach.
 
-    Only surface points whose normal faces the sponge and that lie within ``reach`` above the
-    contact point count: inside a bowl the opposite wall lies under the footprint too (its inner side
-    faces away, its outer side faces the sponge but far above), and starting above it would press
-    the far rim instead of the target.
+    The start is the first collision-free slot above the contact point: climbing from the contact
+    point, the sponge's box (footprint x thickness + clearance) is raised above every dish surface
+    point inside it until none is left. Surfaces that rise under the footprint (a bowl's wall at the
+    sponge's ends, a rim) are cleared; a surface beyond a free gap (the far wall's outer side, which
+    faces the sponge high above it) is not, so the press starts near its point, as a robot's would.
     """
     points = scene.surface_points @ rotation.T + translation
-    normals = scene.surface_normals @ rotation.T
-    half = np.asarray(scene.sponge.size[:2]) / 2 + 0.005
-    under = np.all(np.abs(points[:, :2]) <= half, axis=1) & (normals[:, 2] > 0.05) & (points[:, 2] < reach)
-    return max(float(points[under, 2].max()), 0.0) if under.any() else 0.0
+    half = np.asarray(scene.sponge.size[:2]) / 2 + 0.001
+    heights = points[np.all(np.abs(points[:, :2]) <= half, axis=1), 2]
+    box = spec.clearance + scene.sponge.size[2]
+    height = 0.0
+    while height <= spec.start_reach:
+        inside = heights[(heights > height) & (heights < height + box)]
+        if len(inside) == 0:
+            return height
+        height = float(inside.max())
+    return None
 
 
 def press(
@@ -185,8 +192,8 @@ def press(
     dish_rotation = rotation.T
     dish_translation = -dish_rotation @ cloud.points[index]
     scene.place_dish(dish_rotation, dish_translation)
-    finger0 = start_height(scene, dish_rotation, dish_translation, spec.start_reach) + spec.clearance + scene.sponge.size[2]
-    scene.reset(finger0, spec.force)
+    bottom0 = start_height(scene, dish_rotation, dish_translation, spec)
+    scene.reset(spec.clearance + scene.sponge.size[2] + (bottom0 or 0.0), spec.force)
 
     m, d = scene.model, scene.data
     dt = m.opt.timestep
@@ -198,6 +205,10 @@ def press(
     net = 0.0
     step = 0
     for step in range(1, max_steps + 1):
+        if bottom0 is None:
+            failure = "blocked: no collision-free start for the sponge within reach of this point"
+            step = 0
+            break
         mujoco.mj_step(m, d)
         net = float(d.qfrc_constraint[scene.rail_dof])
         if not np.isfinite(net) or not np.all(np.isfinite(d.qvel)):
@@ -206,7 +217,7 @@ def press(
         if np.abs(d.qvel).max() > spec.max_node_speed:
             failure = "unstable: nodes moved faster than the speed limit"
             break
-        touched = touched or net > spec.contact_force
+        touched = touched or net > min(spec.contact_force, 0.5 * spec.force)
         if not touched and step * dt > spec.approach_timeout:
             failure = "no contact: the sponge did not reach the surface in time"
             break

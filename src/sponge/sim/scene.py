@@ -9,6 +9,7 @@ reused for every press (placing the dish rewrites ``model.body_pos/body_quat``, 
 from __future__ import annotations
 
 import dataclasses
+import sys
 
 import mujoco
 import numpy as np
@@ -39,6 +40,7 @@ class SimSpec:
     """
 
     timestep: float = 0.004
+    solver: str = "Newton"
     iterations: int = 30
     tolerance: float = 1e-6
     rail_damping: float = 30.0
@@ -64,7 +66,7 @@ def scene_xml(parts: list[np.ndarray], sponge: SpongeSpec, sim: SimSpec) -> str:
     return f"""
 <mujoco model="sponge_press">
   <compiler autolimits="true"/>
-  <option timestep="{sim.timestep}" integrator="discrete" solver="Newton" iterations="{sim.iterations}"
+  <option timestep="{sim.timestep}" integrator="discrete" solver="{sim.solver}" iterations="{sim.iterations}"
           tolerance="{sim.tolerance}" gravity="0 0 0"/>
   <default>
     <geom solref="{CONTACT_SOLREF}" solimp="{CONTACT_SOLIMP}" friction="{sponge.friction}"/>
@@ -86,6 +88,19 @@ def scene_xml(parts: list[np.ndarray], sponge: SpongeSpec, sim: SimSpec) -> str:
   </worldbody>
   <actuator><motor name="push" joint="rail" ctrlrange="-1000 1000"/></actuator>
 </mujoco>"""
+
+
+def _quiet_inertia_warning(message: str) -> None:
+    # MuJoCo 4.0 warns on every step that the effective-metric preconditioner of a flex attached
+    # to a sliding finger is ill-conditioned. Labels do not change when the solver (Newton/CG), the
+    # finger mass (x10) or the timestep (/2) change (see NOTES.md), so the message is only noise;
+    # every other warning still reaches stderr.
+    if "ill-conditioned" in message or "too close to singular" in message:
+        return
+    print(f"MuJoCo warning: {message}", file=sys.stderr)
+
+
+mujoco.set_mju_user_warning(_quiet_inertia_warning)
 
 
 class PressScene:

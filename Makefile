@@ -1,0 +1,37 @@
+# Quick start: `make demo` then `make test`. Both create .venv and install on first use.
+PYTHON ?= python3.11
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+
+.PHONY: demo test bench clean system-deps
+
+$(STAMP): pyproject.toml
+	@$(MAKE) --no-print-directory system-deps
+	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV) || python3 -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet -e '.[test]'
+	@touch $(STAMP)
+
+# Open3D's wheel needs libusb at import time; Debian/Ubuntu do not ship it by default.
+system-deps:
+	@if ! ldconfig -p 2>/dev/null | grep -q libusb-1.0.so.0; then \
+	  if command -v apt-get >/dev/null 2>&1 && [ "$$(id -u)" = 0 ]; then \
+	    (apt-get update -qq && apt-get install -y -qq libusb-1.0-0) >/dev/null; \
+	  else echo "Open3D needs libusb-1.0: install it (e.g. sudo apt-get install libusb-1.0-0)"; fi; \
+	fi
+
+demo: $(STAMP)
+	@mkdir -p out/demo
+	$(BIN)/sponge press --dish bowl --at 0.05,0,0.015 --yaw 30 --png out/demo/press.png --json > out/demo/press.json
+	@cat out/demo/press.json
+	@echo "wrote out/demo/press.png and out/demo/press.json"
+
+test: $(STAMP)
+	$(BIN)/python -m pytest
+
+bench: $(STAMP)
+	$(BIN)/python benchmarks/press.py
+
+clean:
+	rm -rf $(VENV) out build src/*.egg-info

@@ -1,0 +1,1 @@
+"""Pictures (PNG) of clouds, contact maps and plans."""

@@ -1,0 +1,51 @@
+import numpy as np
+import pytest
+import trimesh
+
+from sponge.exceptions import InputError
+from sponge.geometry.dishes import make_dish
+from sponge.perception.camera import CameraSpec, capture
+
+
+def test_cloud_lies_on_the_visible_surface(bowl, bowl_cloud):
+    cloud = bowl_cloud
+    assert cloud.points.shape == (2048, 3) and cloud.normals.shape == (2048, 3)
+    _, distance, _ = trimesh.proximity.closest_point(bowl.mesh, cloud.points)
+    assert distance.max() < 1e-4
+    # A top-down camera never sees the outside bottom of the bowl.
+    assert cloud.points[:, 2].min() > bowl.source["params"]["thickness"] - 1e-4
+
+
+def test_normals_are_estimated_unit_and_face_the_camera(bowl_cloud):
+    cloud = bowl_cloud
+    assert np.allclose(np.linalg.norm(cloud.normals, axis=1), 1.0)
+    to_camera = cloud.camera_position - cloud.points
+    assert np.all(np.sum(cloud.normals * to_camera, axis=1) > 0)
+    # On the flat bottom, the estimated normal is vertical.
+    floor = np.hypot(cloud.points[:, 0], cloud.points[:, 1]) < 0.02
+    assert floor.sum() > 20
+    assert np.degrees(np.arccos(cloud.normals[floor, 2])).max() < 5
+
+
+def test_normals_come_from_the_cloud_not_the_mesh(bowl, bowl_cloud):
+    # Estimated normals are smooth across mesh facets: they differ a little from face normals.
+    _, _, face = trimesh.proximity.closest_point(bowl.mesh, bowl_cloud.points)
+    face_normals = bowl.mesh.face_normals[face]
+    angle = np.degrees(np.arccos(np.clip(np.sum(face_normals * bowl_cloud.normals, axis=1), -1, 1)))
+    assert 0.01 < np.median(angle) < 10
+
+
+def test_point_count_area_and_errors():
+    plate = make_dish("plate")
+    small = capture(plate, n_points=500)
+    big = capture(plate, n_points=3000)
+    assert len(small) == 500 and len(big) == 3000
+    # The same visible area either way.
+    assert small.point_area * 500 == pytest.approx(big.point_area * 3000, rel=1e-6)
+    # Plate seen from above: about pi r^2 plus the slope of its rim.
+    assert 0.95 * np.pi * 0.13**2 < big.point_area * 3000 < 1.2 * np.pi * 0.13**2
+    with pytest.raises(InputError, match="points"):
+        capture(plate, n_points=10**7)
+    with pytest.raises(InputError, match="camera"):
+        capture(plate, camera=CameraSpec(height=0.05))
+    assert capture(plate, n_points=500).points.tolist() == small.points.tolist()  # deterministic

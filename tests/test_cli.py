@@ -1,0 +1,59 @@
+import json
+import subprocess
+import sys
+
+import pytest
+
+from sponge.cli import main
+
+
+def run(*args):
+    return subprocess.run([sys.executable, "-m", "sponge.cli", *args], capture_output=True, text=True, timeout=300)
+
+
+def test_press_json_and_png(tmp_path):
+    png = tmp_path / "press.png"
+    done = run("press", "--dish", "bowl", "--at", "0.0,0.0,0.004", "--yaw", "20", "--json", "--png", str(png))
+    assert done.returncode == 0, done.stderr
+    summary = json.loads(done.stdout)
+    for key in ("converged", "net_force", "contact_points", "contact_area_cm2", "max_penetration_mm", "wall_time_s"):
+        assert key in summary
+    assert summary["converged"] is True
+    assert summary["net_force"] == pytest.approx(5.0, rel=0.1)
+    assert summary["contact_points"] > 20
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 20000
+
+
+@pytest.mark.parametrize(
+    "args,needle",
+    [
+        (["--dish", "bowl", "--index", "5000", "--yaw", "0"], "off the cloud"),
+        (["--dish", "bowl", "--index", "3", "--yaw", "nan"], "finite"),
+        (["--dish", "teapot", "--index", "3", "--yaw", "0"], "unknown dish"),
+        (["--dish", "bowl", "--at", "1,2", "--yaw", "0"], "3 finite"),
+        (["--dish", "bowl", "--index", "3", "--yaw", "0", "--force", "-1"], "positive"),
+        (["--dish", "bowl", "--index", "3", "--yaw", "0", "--young", "-5"], "Young"),
+        (["--dish", "bowl", "--yaw", "0"], "required"),
+    ],
+)
+def test_bad_input_is_one_line_and_exit_2(capsys, args, needle):
+    code = main(["press", *args])
+    err = capsys.readouterr().err
+    assert code == 2
+    assert needle in err
+    assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
+
+
+def test_unreadable_mesh_exits_2(tmp_path, capsys):
+    bad = tmp_path / "broken.stl"
+    bad.write_text("solid nothing\nendsolid\n")
+    assert main(["press", "--dish", str(bad), "--index", "0", "--yaw", "0"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("sponge: error:") and len(err.strip().splitlines()) == 1
+
+
+def test_png_is_not_half_written_on_error(tmp_path, capsys):
+    png = tmp_path / "keep.png"
+    png.write_bytes(b"previous picture")
+    assert main(["press", "--dish", "bowl", "--index", "99999", "--yaw", "0", "--png", str(png)]) == 2
+    assert png.read_bytes() == b"previous picture"

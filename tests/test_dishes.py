@@ -1,0 +1,62 @@
+import numpy as np
+import pytest
+import trimesh
+
+from sponge.exceptions import InputError
+from sponge.geometry.dishes import FAMILIES, make_dish, sample_dish, dish_from_source
+from sponge.geometry.convex import convex_parts
+
+
+@pytest.mark.parametrize("family", FAMILIES)
+def test_family_is_a_closed_shell_with_real_thickness(family):
+    dish = make_dish(family)
+    mesh = dish.mesh
+    assert mesh.is_watertight
+    assert mesh.volume > 0
+    assert mesh.bounds[0, 2] == pytest.approx(0.0, abs=1e-9)  # stands on z = 0
+    # Thickness: the inner floor centre lies `thickness` above the outer bottom.
+    thickness = dish.source["params"]["thickness"]
+    down = trimesh.ray.ray_triangle.RayMeshIntersector(mesh)
+    hits, _, _ = down.intersects_location([[0, 0, 1.0]], [[0, 0, -1.0]])
+    assert np.sort(hits[:, 2])[::-1][:2] == pytest.approx([thickness, 0.0], abs=1e-6)
+
+
+@pytest.mark.parametrize("family", FAMILIES)
+def test_sampler_is_seeded(family):
+    a, b, c = sample_dish(family, 3), sample_dish(family, 3), sample_dish(family, 4)
+    assert np.array_equal(a.mesh.vertices, b.mesh.vertices)
+    assert a.source == b.source and a.source["seed"] == 3
+    assert not np.array_equal(a.mesh.vertices, c.mesh.vertices) or a.mesh.vertices.shape != c.mesh.vertices.shape
+    for seed in range(6):
+        dish = sample_dish(family, seed)
+        assert dish.mesh.is_watertight and dish.mesh.volume > 0
+        assert 0.1 < max(dish.mesh.extents[:2]) < 0.5
+
+
+def test_rebuild_from_source():
+    dish = sample_dish("pan", 7)
+    again = dish_from_source(dish.source)
+    assert np.array_equal(dish.mesh.vertices, again.mesh.vertices)
+
+
+@pytest.mark.parametrize("family", FAMILIES)
+def test_exact_convex_parts_tile_the_shell(family):
+    dish = make_dish(family)
+    parts = convex_parts(dish)
+    hulls = [trimesh.convex.convex_hull(p) for p in parts]
+    # Volumes add up to the shell's volume: no gaps, no overlaps (up to face planarity).
+    assert sum(h.volume for h in hulls) == pytest.approx(dish.mesh.volume, rel=0.02)
+    # Every inner-surface point seen from above lies on the boundary of some part.
+    rng = np.random.default_rng(0)
+    samples = dish.mesh.sample(300, seed=rng)
+    distance = np.min([np.abs(trimesh.proximity.signed_distance(h, samples)) for h in hulls], axis=0)
+    assert distance.max() < 2e-4
+
+
+def test_bad_parameters_are_refused():
+    with pytest.raises(InputError, match="bottom_radius"):
+        make_dish("bowl", bottom_radius=0.1, rim_radius=0.05)
+    with pytest.raises(InputError, match="positive"):
+        make_dish("plate", radius=float("nan"))
+    with pytest.raises(InputError, match="unknown dish family"):
+        make_dish("teapot")

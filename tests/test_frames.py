@@ -1,0 +1,28 @@
+import numpy as np
+import pytest
+
+from sponge.sim.frames import tool_rotation
+
+
+def test_tool_rotation_is_a_frame_on_the_normal():
+    rng = np.random.default_rng(0)
+    for _ in range(50):
+        normal = rng.normal(size=3)
+        normal[2] = abs(normal[2]) + 0.05
+        normal /= np.linalg.norm(normal)
+        rotation = tool_rotation(normal, rng.uniform(-np.pi, np.pi))
+        assert np.allclose(rotation.T @ rotation, np.eye(3), atol=1e-12)
+        assert np.linalg.det(rotation) == pytest.approx(1.0)
+        assert np.allclose(rotation[:, 2], normal)
+
+
+def test_yaw_turns_the_long_axis_about_the_normal():
+    normal = np.array([0.3, -0.2, 0.9])
+    normal /= np.linalg.norm(normal)
+    base = tool_rotation(normal, 0.0)
+    turned = tool_rotation(normal, np.radians(40))
+    assert np.degrees(np.arccos(base[:, 0] @ turned[:, 0])) == pytest.approx(40)
+    assert np.allclose(tool_rotation([0, 0, 1], 0.0), np.eye(3))
+    # Smooth in the normal: nearby normals give nearby frames.
+    nearby = tool_rotation(normal + [1e-4, 0, 0], 0.0)
+    assert np.abs(nearby - base).max() < 1e-3
