@@ -1,12 +1,10 @@
 import os
 from pathlib import Path
 
-import numpy as np
 import pytest
-import trimesh
 
-from sponge.geometry.dishes import Dish, make_dish
-from sponge.perception.camera import PointCloud, capture
+from sponge.geometry.dishes import make_dish
+from sponge.perception.camera import capture
 
 SHARED_OBJECTS = Path(__file__).resolve().parents[1].parent / "shared" / "objects"
 
@@ -33,19 +31,3 @@ def bowl():
 @pytest.fixture(scope="session")
 def bowl_cloud(bowl):
     return capture(bowl)
-
-
-def slab(thickness: float = 0.01, size: float = 0.3) -> Dish:
-    """A flat square plate with its top at z = thickness (one convex part: the box itself)."""
-    mesh = trimesh.creation.box(extents=[size, size, thickness])
-    mesh.apply_translation([0, 0, thickness / 2])
-    return Dish("slab", mesh, (np.asarray(mesh.vertices),), {"family": "slab", "thickness": thickness})
-
-
-def grid_cloud(z: float, step: float = 0.002, half: float = 0.08) -> PointCloud:
-    """A dense regular grid of points on the plane at height z, normals +Z."""
-    g = np.arange(-half, half + 1e-9, step)
-    x, y = np.meshgrid(g, g)
-    points = np.column_stack([x.ravel(), y.ravel(), np.full(x.size, z)])
-    normals = np.tile([0.0, 0.0, 1.0], (len(points), 1))
-    return PointCloud(points, normals, np.array([0.0, 0.0, 1.0]), step * step)

@@ -4,51 +4,27 @@ import numpy as np
 import open3d as o3d
 import pytest
 
-from conftest import grid_cloud, slab
 from sponge.geometry.dishes import make_dish
 from sponge.perception.camera import capture
 from sponge.sim.press import PressSpec, press
 from sponge.sim.scene import PressScene, SimSpec
 from sponge.sim.sponge_body import SpongeSpec
+from sponge.sim.validation import (RIGID_YOUNG, bonded_block_stiffness, compression_stiffness, grid_cloud, slab,
+                                   unconfined_stiffness)
 
 pytestmark = pytest.mark.slow
-RIGID_YOUNG = 1e7  # the stiffest sponge MuJoCo keeps stable here (1e8 and 2e9 never settle)
-
-
-def compression_stiffness(spec: SpongeSpec) -> float:
-    """Slope of net force against the sponge's compression, whole top face held, on a flat slab."""
-    dish = slab()
-    cloud = grid_cloud(0.01, step=0.01)
-    scene = PressScene(dish, spec)
-    samples = []
-    for force in (0.5, 1.0, 2.0, 3.0):
-        result = press(scene, cloud, cloud.nearest([0, 0, 0.01]), 0.0, PressSpec(force=force, force_tolerance=0.05))
-        assert result.converged, result.failure
-        top = result.tool_position[2]
-        bottom = result.node_positions[spec.bottom_nodes(), 2].mean()
-        samples.append((result.net_force, spec.size[2] - (top - bottom)))
-    samples = np.array(samples)
-    return float(np.polyfit(samples[:, 1], samples[:, 0], 1)[0])
 
 
 def test_flat_compression_matches_e_a_over_h():
     spec = SpongeSpec(holder="face", poisson=0.0, young=1e4)
-    expected = spec.young * spec.size[0] * spec.size[1] / spec.size[2]
-    assert compression_stiffness(spec) == pytest.approx(expected, rel=0.15)
+    assert compression_stiffness(spec) == pytest.approx(unconfined_stiffness(spec), rel=0.15)
 
 
 def test_confined_compression_matches_a_bonded_block_estimate():
-    # Held top face and gripping bottom face keep the block from bulging. For a bonded block of shape
-    # factor S = A / (perimeter * h), Gent & Lindley: 1/Ec = 1/(E (1 + 2 S^2)) + 1/K_confined with
-    # K_confined = E (1 - nu) / ((1 + nu)(1 - 2 nu)). With S = 1.28 and nu = 0.45: Ec = 2.0 E.
+    # The held top and the gripping bottom keep the block from bulging, so with Poisson 0.45 it is
+    # about twice as stiff as E A / h (see bonded_block_stiffness).
     spec = SpongeSpec(holder="face", poisson=0.45, young=1e4)
-    length, width, height = spec.size
-    shape = length * width / (2 * (length + width) * height)
-    nu = spec.poisson
-    confined = (1 - nu) / ((1 + nu) * (1 - 2 * nu))
-    factor = 1 / (1 / (1 + 2 * shape**2) + 1 / confined)
-    expected = factor * spec.young * length * width / height
-    assert compression_stiffness(spec) == pytest.approx(expected, rel=0.15)
+    assert compression_stiffness(spec) == pytest.approx(bonded_block_stiffness(spec), rel=0.15)
 
 
 def _radius(cloud):
@@ -147,3 +123,16 @@ def test_random_bowl_presses_converge(bowl, bowl_cloud):
         assert abs(r.net_force - 5.0) < 0.5
         assert r.max_penetration < PressSpec().max_penetration
         assert r.contact.sum() > 0
+
+
+def test_press_in_a_real_ycb_bowl():
+    from conftest import ycb
+    from sponge.geometry.mesh_io import load_dish
+
+    dish = load_dish(ycb("bowl"), up_axis="y")
+    cloud = capture(dish)
+    bottom = cloud.nearest([0.0, 0.0, cloud.points[:, 2].min()])
+    result = press(PressScene(dish), cloud, bottom, 0.5)
+    assert result.converged, result.failure
+    assert result.contact[bottom]
+    assert result.contact_area(cloud) > 10e-4  # a soft sponge in a bowl touches more than 10 cm^2
