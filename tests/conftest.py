@@ -6,7 +6,8 @@ import pytest
 from sponge.geometry.dishes import make_dish
 from sponge.perception.camera import capture
 
-SHARED_OBJECTS = Path(__file__).resolve().parents[1].parent / "shared" / "objects"
+# The real YCB dishes live beside the project (../shared/objects), or where $SPONGE_OBJECTS says.
+SHARED_OBJECTS = Path(os.environ.get("SPONGE_OBJECTS", Path(__file__).resolve().parents[1].parent / "shared" / "objects"))
 
 
 @pytest.fixture(autouse=True, scope="session")
