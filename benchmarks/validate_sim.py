@@ -49,9 +49,9 @@ def main():
         inside = (np.abs(flat.points[:, 0]) <= spec.size[0] / 2) & (np.abs(flat.points[:, 1]) <= spec.size[1] / 2)
         print(f"   grid {count}: {result.contact_area(flat) * 1e4:.1f} cm^2, footprint labelled "
               f"{result.contact[inside].mean():.1%}")
-    for count in [(12, 9, 3), (16, 12, 4)]:
+    for count in [(12, 9, 3), (12, 9, 4), (16, 12, 4)]:
         result = press(PressScene(slab(), SpongeSpec(count=count)), flat, flat.nearest([0, 0, 0.01]), 0.0)
-        print(f"   pad holder (default), grid {count}: {result.contact_area(flat) * 1e4:.1f} cm^2")
+        print(f"   pad holder, grid {count}: {result.contact_area(flat) * 1e4:.1f} cm^2")
 
     rng = np.random.default_rng(3)
     inner = np.flatnonzero(radius < 0.078)

@@ -20,11 +20,14 @@ def test_flat_compression_matches_e_a_over_h():
     assert compression_stiffness(spec) == pytest.approx(unconfined_stiffness(spec), rel=0.15)
 
 
-def test_confined_compression_matches_a_bonded_block_estimate():
-    # The held top and the gripping bottom keep the block from bulging, so with Poisson 0.45 it is
-    # about twice as stiff as E A / h (see bonded_block_stiffness).
+def test_confined_compression_lies_between_free_and_bonded_block():
+    # The held top and the gripping bottom (friction 0.5) keep the block from bulging, so with
+    # Poisson 0.45 it is stiffer than E A / h, but not stiffer than a block bonded on both faces
+    # (bonded_block_stiffness: 2.0 E A / h). Measured: 1.70 E A / h at 12x9x4 nodes.
     spec = SpongeSpec(holder="face", poisson=0.45, young=1e4)
-    assert compression_stiffness(spec) == pytest.approx(bonded_block_stiffness(spec), rel=0.15)
+    stiffness = compression_stiffness(spec)
+    assert 1.3 * unconfined_stiffness(spec) < stiffness < 1.05 * bonded_block_stiffness(spec)
+    assert stiffness == pytest.approx(bonded_block_stiffness(spec), rel=0.2)
 
 
 def _radius(cloud):

@@ -33,7 +33,7 @@ class SpongeSpec:
     young: float = 3e4
     poisson: float = 0.45
     density: float = 100.0
-    count: tuple[int, int, int] = (12, 9, 3)
+    count: tuple[int, int, int] = (12, 9, 4)
     holder: str = "pad"
     pad_size: tuple[float, float] = (0.04, 0.04)
     friction: float = 0.5
