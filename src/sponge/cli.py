@@ -74,6 +74,67 @@ def cmd_press(args) -> int:
     return 0 if result.converged else 1
 
 
+def _range(text: str | None, what: str, positive: bool = True):
+    if text is None:
+        return None
+    lo, hi = _floats(text, 2, what)
+    if not lo < hi or (positive and lo <= 0):
+        raise SpongeError(f"{what} must be LOW,HIGH with 0 < LOW < HIGH, got {text!r}")
+    return (lo, hi)
+
+
+def cmd_generate(args) -> int:
+    from sponge.data import dataset_file
+    from sponge.data.generate import GenerateConfig, generate
+    from sponge.data.jobs import HELDOUT, TRAIN, parse_dish_spec
+    from sponge.sim.press import PressSpec
+
+    if args.presses < 1 or args.heldout_presses < 1:
+        raise SpongeError("--presses and --heldout-presses must be at least 1")
+    if args.points < 16:
+        raise SpongeError(f"--points must be at least 16, got {args.points}")
+    force = _finite(args.force, "--force")
+    if force <= 0:
+        raise SpongeError(f"--force must be positive (newtons), got {force}")
+    config = GenerateConfig(
+        press=PressSpec(force=force),
+        n_points=args.points,
+        force_range=_range(args.force_range, "--force-range"),
+        young_range=_range(args.young_range, "--young-range"),
+    )
+    dishes = [(e, args.presses) for e in parse_dish_spec(args.dishes, args.seed, TRAIN, args.up_axis)]
+    if args.heldout:
+        dishes += [(e, args.heldout_presses) for e in parse_dish_spec(args.heldout, args.seed, HELDOUT, args.up_axis)]
+    dataset = generate(args.out, dishes, seed=args.seed, config=config, workers=args.workers,
+                       executor=args.executor, ray_address=args.ray_address, save_every=args.save_every,
+                       command=["sponge", *sys.argv[1:]] if args.command_line is None else args.command_line,
+                       progress=not args.quiet)
+    info = dataset_file.summary(dataset)
+    print(f"{args.out}: {info['dishes']} dishes, {info['presses']} presses, {info['converged']} converged, "
+          f"{info['failed']} failed ({info['failure_rate']:.1%})")
+    return 0
+
+
+def cmd_dataset_info(args) -> int:
+    from sponge.data import dataset_file
+
+    info = dataset_file.summary(dataset_file.load(args.file))
+    if args.json:
+        print(json.dumps(info))
+        return 0
+    print(f"{args.file}: {info['dishes']} dishes, {info['presses']} presses, {info['converged']} converged, "
+          f"{info['failed']} failed ({info['failure_rate']:.1%}), positive labels {info['positive_fraction']}")
+    print(f"  seed {info['seed']}, sponge-planning {info['package_version']}, created {info['created']}")
+    sponge = info["settings"]["sponge"]
+    print(f"  sponge {sponge['size']} m, E {sponge['young']:g} Pa, nu {sponge['poisson']}, grid {sponge['count']}, "
+          f"holder {sponge['holder']}; label rule {info['settings']['label_rule']}")
+    for key, dish in info["per_dish"].items():
+        failures = ", ".join(f"{n} {k}" for k, n in dish["failures"].items()) or "none"
+        print(f"  {key:24s} {dish['role']:8s} {dish['converged']:5d} converged / {dish['presses']:5d} "
+              f"(failures: {failures}); mean contact {dish['mean_contact_points']} points; splits {dish['splits']}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="sponge", description="Deformation-aware coverage planning with a soft sponge.")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -91,6 +152,33 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--png", help="write a picture of the cloud and the contact map here")
     p.set_defaults(func=cmd_press)
+
+    g = sub.add_parser("generate", help="simulate many presses into a contact dataset (HDF5), resumably")
+    g.add_argument("--dishes", required=True, help="families with counts and/or mesh files, e.g. bowl:4,plate:3,a.obj")
+    g.add_argument("--presses", type=int, required=True, help="converged presses wanted per dish")
+    g.add_argument("--out", required=True, help="dataset file (.h5); an existing one is resumed")
+    g.add_argument("--heldout", help="dishes kept out of training, same syntax as --dishes")
+    g.add_argument("--heldout-presses", type=int, default=50, help="converged presses per held-out dish (50)")
+    g.add_argument("--workers", type=int, default=2, help="worker processes (default 2)")
+    g.add_argument("--seed", type=int, default=0, help="master seed of every draw (default 0)")
+    g.add_argument("--executor", choices=["local", "ray"], default="local", help="local processes or Ray tasks")
+    g.add_argument("--ray-address", help="address of an existing Ray cluster (default: start a local one)")
+    g.add_argument("--force", type=float, default=5.0, help="press force in newtons (default 5)")
+    g.add_argument("--force-range", help="LOW,HIGH: draw the force uniformly instead, e.g. 1,15")
+    g.add_argument("--young-range", help="LOW,HIGH: draw Young's modulus log-uniformly (Pa)")
+    g.add_argument("--up-axis", default="z", choices=["x", "y", "z"], help="up axis of mesh files")
+    g.add_argument("--points", type=int, default=2048, help="points per cloud (default 2048)")
+    g.add_argument("--save-every", type=float, default=30.0, help="seconds between saves (default 30)")
+    g.add_argument("--quiet", action="store_true", help="no progress bar")
+    g.add_argument("--command-line", nargs="*", help=argparse.SUPPRESS)
+    g.set_defaults(func=cmd_generate)
+
+    d = sub.add_parser("dataset", help="inspect a contact dataset")
+    dsub = d.add_subparsers(dest="dataset_command", required=True, parser_class=_Parser)
+    info = dsub.add_parser("info", help="counts per dish, failure rate, label balance and the spec")
+    info.add_argument("file")
+    info.add_argument("--json", action="store_true", help="print one JSON object")
+    info.set_defaults(func=cmd_dataset_info)
     return parser
 
 

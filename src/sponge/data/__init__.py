@@ -1,0 +1,1 @@
+"""Contact datasets: the HDF5 format, deterministic press draws, generation with resume, reading."""
