@@ -169,3 +169,36 @@ def test_info_reader_and_relabel(tmp_path, capsys):
     wider = reader.relabel(plate, SpongeSpec(), LabelRule(tolerance=0.003))
     assert wider.sum() > stored.sum() and (wider | stored).sum() == wider.sum()  # wider tolerance: superset
     assert dataset.totals() == loaded.totals()
+
+
+@pytest.mark.parametrize(
+    "args,needle",
+    [
+        (["--dishes", "teapot:2", "--presses", "3"], "neither a family"),
+        (["--dishes", "bowl:two", "--presses", "3"], "integer"),
+        (["--dishes", "bowl:1", "--presses", "0"], "at least 1"),
+        (["--dishes", "bowl:1", "--presses", "3", "--force-range", "15,1"], "LOW,HIGH"),
+        (["--dishes", "bowl:1", "--presses", "3", "--young-range", "1e4"], "2 finite"),
+        (["--dishes", "bowl:1", "--presses", "3", "--executor", "spark"], "invalid choice"),
+        (["--dishes", "missing.obj", "--presses", "3"], "does not exist"),
+    ],
+)
+def test_generate_bad_input_is_one_line_and_exit_2(tmp_path, capsys, args, needle):
+    code = main(["generate", *args, "--quiet", "--out", str(tmp_path / "x.h5")])
+    err = capsys.readouterr().err
+    assert code == 2 and needle in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "x.h5").exists()
+
+
+def test_generate_into_a_missing_folder_is_refused(tmp_path, capsys):
+    code = main(["generate", "--dishes", "plate:1", "--presses", "1", "--quiet",
+                 "--out", str(tmp_path / "nope" / "x.h5")])
+    assert code == 2 and "does not exist" in capsys.readouterr().err
+
+
+def test_dataset_picture(tmp_path):
+    path = tmp_path / "data.h5"
+    generate(path, small_dishes(presses=2), seed=4, config=SMALL, workers=1, progress=False)
+    png = tmp_path / "maps.png"
+    assert main(["dataset", "info", str(path), "--png", str(png)]) == 0
+    assert png.read_bytes()[:4] == b"\x89PNG" and png.stat().st_size > 10000

@@ -118,7 +118,12 @@ def cmd_generate(args) -> int:
 def cmd_dataset_info(args) -> int:
     from sponge.data import dataset_file
 
-    info = dataset_file.summary(dataset_file.load(args.file))
+    dataset = dataset_file.load(args.file)
+    info = dataset_file.summary(dataset)
+    if args.png:
+        from sponge.viz.dataset_png import save_dataset_png
+
+        save_dataset_png(args.png, dataset)
     if args.json:
         print(json.dumps(info))
         return 0
@@ -178,6 +183,7 @@ def build_parser() -> argparse.ArgumentParser:
     info = dsub.add_parser("info", help="counts per dish, failure rate, label balance and the spec")
     info.add_argument("file")
     info.add_argument("--json", action="store_true", help="print one JSON object")
+    info.add_argument("--png", help="write a picture of a few contact maps per dish here")
     info.set_defaults(func=cmd_dataset_info)
     return parser
 

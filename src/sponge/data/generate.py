@@ -265,11 +265,19 @@ def generate(
 
 
 class _Progress:
-    """A rich progress bar: converged presses toward the target, failures, presses/min, ETA."""
+    """Progress: converged presses toward the target, failures, presses/min, ETA.
+
+    A live rich bar on a terminal; a line every 30 s otherwise (logs of background runs).
+    """
 
     def __init__(self, enabled: bool, total: int, target: int):
+        import sys
+
         self.enabled = enabled
-        if not enabled:
+        self.live = enabled and sys.stderr.isatty()
+        self.done, self.target = total, target
+        self._last_line = time.perf_counter()
+        if not self.live:
             return
         from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
@@ -284,9 +292,20 @@ class _Progress:
     def update(self, advance: int, simulated: int, failed: int, began: float) -> None:
         if not self.enabled:
             return
-        minutes = (time.perf_counter() - began) / 60
-        self._progress.update(self._task, advance=advance, failed=failed, rate=f"{simulated / max(minutes, 1e-9):.1f}")
+        self.done += advance
+        now = time.perf_counter()
+        rate = simulated / max((now - began) / 60, 1e-9)
+        if self.live:
+            self._progress.update(self._task, advance=advance, failed=failed, rate=f"{rate:.1f}")
+        elif now - self._last_line > 30:
+            import sys
+
+            converged_rate = (simulated - failed) / max((now - began) / 60, 1e-9)
+            eta = (self.target - self.done) / max(converged_rate, 1e-9)
+            print(f"generate: {self.done}/{self.target} converged, {failed} failed, {rate:.1f} presses/min, "
+                  f"ETA {eta:.0f} min", file=sys.stderr, flush=True)
+            self._last_line = now
 
     def close(self) -> None:
-        if self.enabled:
+        if self.live:
             self._progress.stop()
