@@ -140,6 +140,54 @@ def cmd_dataset_info(args) -> int:
     return 0
 
 
+def cmd_train(args) -> int:
+    from sponge.model.nets import ARCHS
+    from sponge.model.train import train
+
+    if args.arch not in ARCHS:
+        raise SpongeError(f"unknown --arch {args.arch!r}; use one of {', '.join(ARCHS)}")
+    if args.epochs < 1 or args.batch < 1:
+        raise SpongeError("--epochs and --batch must be at least 1")
+    train(args.data, arch=args.arch, out=args.out, epochs=args.epochs, batch=args.batch, lr=args.lr,
+          patience=args.patience, seed=args.seed, max_minutes=args.max_minutes)
+    return 0
+
+
+def resolve_model(name: str, sponge=None):
+    """A contact model by name: "default" (bundled), "rigid", or a trained model folder."""
+    from sponge.model.nets import load_model
+    from sponge.model.rigid import RigidFootprint
+
+    if name == "rigid":
+        return RigidFootprint() if sponge is None else RigidFootprint(sponge)
+    return load_model(name)
+
+
+def cmd_evaluate_model(args) -> int:
+    from sponge.data import dataset_file
+    from sponge.model.evaluate import evaluate
+
+    model = resolve_model(args.model)
+    dataset = dataset_file.load(args.data)
+    trained_here = getattr(model, "card", {}).get("dataset_identity") == dataset.identity
+    result = evaluate(model, dataset, use_splits=trained_here or args.model == "rigid", posed=not args.no_posed)
+    result["protocol"] = "test split + held-out dishes" if (trained_here or args.model == "rigid") else \
+        "every converged press (the model was not trained on this file)"
+    if args.json:
+        print(json.dumps(result))
+        return 0
+    print(f"{model.name} on {args.data} ({result['protocol']}):")
+    for name in ("seen", "heldout", "posed"):
+        if name in result:
+            m = result[name]
+            print(f"  {name:8s} F1 {m['f1']:.4f}  IoU {m['iou']:.4f}  precision {m['precision']:.4f}  "
+                  f"recall {m['recall']:.4f}  ({m['maps']} cells)")
+    for key, m in result["per_dish"].items():
+        print(f"    {key:24s} {m['role']:8s} F1 {m['f1']:.4f}  IoU {m['iou']:.4f}" +
+              (f"  posed F1 {m['posed_f1']:.4f}" if "posed_f1" in m else ""))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="sponge", description="Deformation-aware coverage planning with a soft sponge.")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -177,6 +225,25 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--quiet", action="store_true", help="no progress bar")
     g.add_argument("--command-line", nargs="*", help=argparse.SUPPRESS)
     g.set_defaults(func=cmd_generate)
+
+    t = sub.add_parser("train", help="train a contact model on a dataset (CPU)")
+    t.add_argument("--data", required=True, help="contact dataset (.h5)")
+    t.add_argument("--arch", default="local", help="local (our model) or paper (the paper's PointNet)")
+    t.add_argument("--out", required=True, help="folder for model.pt and card.json")
+    t.add_argument("--epochs", type=int, default=60)
+    t.add_argument("--batch", type=int, default=32)
+    t.add_argument("--lr", type=float, default=1e-3)
+    t.add_argument("--patience", type=int, default=8, help="early stopping patience in epochs")
+    t.add_argument("--seed", type=int, default=0)
+    t.add_argument("--max-minutes", type=float, help="stop training after this long")
+    t.set_defaults(func=cmd_train)
+
+    e = sub.add_parser("evaluate-model", help="precision, recall, F1, IoU of a contact model on a dataset")
+    e.add_argument("--data", required=True)
+    e.add_argument("--model", default="default", help="default (bundled), rigid, or a model folder")
+    e.add_argument("--json", action="store_true")
+    e.add_argument("--no-posed", action="store_true", help="skip the rotated and shifted copies")
+    e.set_defaults(func=cmd_evaluate_model)
 
     d = sub.add_parser("dataset", help="inspect a contact dataset")
     dsub = d.add_subparsers(dest="dataset_command", required=True, parser_class=_Parser)

@@ -27,6 +27,7 @@ The file is only ever replaced whole: written to ``FILE.tmp``, flushed to disk, 
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import json
 import os
 import time
@@ -102,6 +103,15 @@ class ContactDataset:
     @property
     def settings(self) -> dict:
         return json.loads(self.attrs["settings"])
+
+    @property
+    def identity(self) -> str:
+        """Names one generation run: the same before and after it is resumed or extended.
+
+        A model trained on a file with this identity knows its splits, whatever was added later.
+        """
+        text = json.dumps([self.attrs["created"], int(self.attrs["seed"]), self.settings], sort_keys=True)
+        return hashlib.sha256(text.encode()).hexdigest()[:16]
 
     def totals(self) -> dict:
         converged = sum(int(d.presses["converged"].sum()) for d in self.dishes.values())

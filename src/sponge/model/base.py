@@ -1,0 +1,50 @@
+"""The contact-model interface and the metrics every model is judged by."""
+
+from __future__ import annotations
+
+import abc
+
+import numpy as np
+
+from sponge.perception.camera import PointCloud
+
+
+class ContactModel(abc.ABC):
+    """Predicts contact maps. Subclasses set ``name`` and implement ``predict``."""
+
+    name: str = "model"
+    threshold: float = 0.5
+
+    @abc.abstractmethod
+    def predict(self, cloud: PointCloud, indices: np.ndarray, yaws: np.ndarray) -> np.ndarray:
+        """Contact probabilities.
+
+        Args:
+            cloud: The dish as the camera sees it (N points).
+            indices: (K,) int cloud indices of the contact points.
+            yaws: (K,) float yaws in radians.
+
+        Returns:
+            (K, N) float in [0, 1].
+        """
+
+    def predict_maps(self, cloud: PointCloud, indices, yaws) -> np.ndarray:
+        """(K, N) bool contact maps (probabilities above the model's threshold)."""
+        return self.predict(cloud, np.asarray(indices), np.asarray(yaws, dtype=float)) >= self.threshold
+
+
+def contact_metrics(predicted: np.ndarray, truth: np.ndarray) -> dict:
+    """Precision, recall, F1 and IoU over all (press, point) cells (micro-averaged).
+
+    Args:
+        predicted, truth: (K, N) bool.
+    """
+    predicted, truth = np.asarray(predicted, bool), np.asarray(truth, bool)
+    tp = int((predicted & truth).sum())
+    fp = int((predicted & ~truth).sum())
+    fn = int((~predicted & truth).sum())
+    precision = tp / (tp + fp) if tp + fp else 0.0
+    recall = tp / (tp + fn) if tp + fn else 0.0
+    f1 = 2 * precision * recall / (precision + recall) if precision + recall else 0.0
+    iou = tp / (tp + fp + fn) if tp + fp + fn else 1.0
+    return {"precision": precision, "recall": recall, "f1": f1, "iou": iou, "maps": int(len(truth))}

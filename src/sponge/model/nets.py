@@ -1,0 +1,180 @@
+"""The learned contact models: the paper's whole-cloud PointNet and our local-patch PointNet.
+
+Both share one PointNet segmentation network (per-point MLP, global max-pool, per-point head);
+they differ in what they feed it.
+
+- ``paper``: every cloud point with xyz (zero-mean), normal, and [sin yaw, cos yaw] at the contact
+  point ([0, 0] elsewhere), as in the SPONGE paper. It sees where the dish stands.
+- ``local``: only the points within ``radius`` of the contact point (the sponge's half diagonal plus
+  a margin), in the tool frame (z along the contact normal, x along the sponge's long side at the
+  yaw), at most ``max_points`` of them (a fixed subsample; the others take the prediction of their
+  nearest sampled neighbour), as features that a half turn of the symmetric sponge leaves alone.
+  Invariant to where the dish stands and how it is turned.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch import nn
+
+from sponge.exceptions import InputError
+from sponge.model.base import ContactModel
+from sponge.perception.camera import PointCloud
+from sponge.sim.frames import tool_rotation
+
+ARCHS = ("local", "paper")
+
+
+class PointNetSeg(nn.Module):
+    """Per-point logits from per-point features, with a masked global max-pool for context.
+
+    Input (B, P, C) features and (B, P) bool mask; output (B, P) logits.
+    """
+
+    def __init__(self, in_dim: int, width: int = 64, global_dim: int = 256):
+        super().__init__()
+        self.local = nn.Sequential(nn.Linear(in_dim, width), nn.ReLU(), nn.Linear(width, width), nn.ReLU())
+        self.lift = nn.Sequential(nn.Linear(width, 2 * width), nn.ReLU(), nn.Linear(2 * width, global_dim), nn.ReLU())
+        self.head = nn.Sequential(nn.Linear(width + global_dim, 2 * width), nn.ReLU(),
+                                  nn.Linear(2 * width, width), nn.ReLU(), nn.Linear(width, 1))
+
+    def forward(self, features: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+        local = self.local(features)
+        lifted = self.lift(local).masked_fill(~mask[..., None], -1e4)
+        pooled = lifted.max(dim=1, keepdim=True).values.expand(-1, features.shape[1], -1)
+        return self.head(torch.cat([local, pooled], dim=-1)).squeeze(-1)
+
+
+@dataclasses.dataclass(frozen=True)
+class NetConfig:
+    """Architecture and input settings of a learned model (stored in its model card)."""
+
+    arch: str = "local"
+    width: int = 64
+    global_dim: int = 256
+    radius: float = 0.088  # local: sponge half diagonal (6.8 cm) + 2 cm
+    max_points: int = 1024  # local: points per patch
+    threshold: float = 0.5
+
+    @property
+    def in_dim(self) -> int:
+        return 12 if self.arch == "local" else 8
+
+
+def _subsample(count: int, keep: int) -> np.ndarray:
+    """A fixed subset of ``keep`` positions out of ``count`` (same for the same counts, any pose)."""
+    return np.sort(np.random.default_rng(count).permutation(count)[:keep])
+
+
+def local_inputs(cloud_points, cloud_normals, index: int, yaw: float, config: NetConfig):
+    """Features of one local patch.
+
+    Returns:
+        features: (P, 12) float32 half-turn invariant features of the tool-frame xyz / radius and normal.
+        sampled: (P,) int cloud indices of the sampled points (P <= max_points).
+        crop: (M,) int cloud indices of every point within the radius.
+    """
+    rotation = tool_rotation(cloud_normals[index], yaw)
+    local = (cloud_points - cloud_points[index]) @ rotation
+    crop = np.flatnonzero(np.linalg.norm(local, axis=1) < config.radius)
+    sampled = crop[_subsample(len(crop), config.max_points)] if len(crop) > config.max_points else crop
+    return half_turn_invariant(local[sampled] / config.radius, cloud_normals[sampled] @ rotation), sampled, crop, local
+
+
+def half_turn_invariant(xyz: np.ndarray, normals: np.ndarray) -> np.ndarray:
+    """(P, 12) float32 features that do not change when the tool turns half a turn about its z axis.
+
+    The sponge is symmetric under that turn, so yaw and yaw + 180 degrees are the same press, and
+    (x, y, nx, ny) -> (-x, -y, -nx, -ny) must not change the prediction. The even features (z, nz) and
+    all pairwise products of the odd ones (x, y, nx, ny) are invariant and lose nothing else.
+    """
+    odd = np.stack([xyz[:, 0], xyz[:, 1], normals[:, 0], normals[:, 1]], axis=1)
+    i, j = np.triu_indices(4)
+    products = odd[:, i] * odd[:, j]
+    return np.concatenate([xyz[:, 2:3], normals[:, 2:3], products], axis=1).astype(np.float32)
+
+
+def paper_inputs(cloud_points, cloud_normals, index: int, yaw: float) -> np.ndarray:
+    """(N, 8) float32 features of the paper model."""
+    contact = np.zeros((len(cloud_points), 2))
+    contact[index] = [np.sin(yaw), np.cos(yaw)]
+    centred = cloud_points - cloud_points.mean(axis=0)
+    return np.concatenate([centred, cloud_normals, contact], axis=1).astype(np.float32)
+
+
+class LearnedContact(ContactModel):
+    """A trained ``PointNetSeg`` behind the contact-model interface."""
+
+    def __init__(self, net: PointNetSeg, config: NetConfig, card: dict | None = None):
+        self.net = net.eval()
+        self.config = config
+        self.card = card or {}
+        self.name = config.arch
+        self.threshold = config.threshold
+
+    @torch.no_grad()
+    def predict(self, cloud: PointCloud, indices, yaws, batch: int = 64) -> np.ndarray:
+        indices, yaws = np.asarray(indices, dtype=int), np.asarray(yaws, dtype=float)
+        out = np.zeros((len(indices), len(cloud)), dtype=np.float32)
+        for start in range(0, len(indices), batch):
+            chunk = range(start, min(start + batch, len(indices)))
+            if self.config.arch == "paper":
+                feats = np.stack([paper_inputs(cloud.points, cloud.normals, indices[k], yaws[k]) for k in chunk])
+                mask = np.ones(feats.shape[:2], dtype=bool)
+                out[start:start + len(chunk)] = torch.sigmoid(self.net(torch.from_numpy(feats),
+                                                                       torch.from_numpy(mask))).numpy()
+                continue
+            patches = [local_inputs(cloud.points, cloud.normals, indices[k], yaws[k], self.config) for k in chunk]
+            width = max(len(p[1]) for p in patches)
+            feats = np.zeros((len(patches), width, self.config.in_dim), dtype=np.float32)
+            mask = np.zeros((len(patches), width), dtype=bool)
+            for row, (f, sampled, _, _) in enumerate(patches):
+                feats[row, : len(sampled)] = f
+                mask[row, : len(sampled)] = True
+            probs = torch.sigmoid(self.net(torch.from_numpy(feats), torch.from_numpy(mask))).numpy()
+            for row, (k, (_, sampled, crop, local)) in enumerate(zip(chunk, patches)):
+                out[k, sampled] = probs[row, : len(sampled)]
+                if len(crop) > len(sampled):  # the rest of the patch: nearest sampled neighbour
+                    rest = np.setdiff1d(crop, sampled, assume_unique=True)
+                    d = torch.cdist(torch.from_numpy(local[rest]), torch.from_numpy(local[sampled]))
+                    out[k, rest] = probs[row, d.argmin(dim=1).numpy()]
+        return out
+
+    def save(self, folder: str | Path, card: dict) -> None:
+        folder = Path(folder)
+        folder.mkdir(parents=True, exist_ok=True)
+        torch.save(self.net.state_dict(), folder / "model.pt")
+        card = {**card, "net": dataclasses.asdict(self.config)}
+        (folder / "card.json").write_text(json.dumps(card, indent=2, sort_keys=True))
+
+
+def build_net(config: NetConfig, seed: int = 0) -> PointNetSeg:
+    if config.arch not in ARCHS:
+        raise InputError(f"unknown architecture {config.arch!r}; use one of {', '.join(ARCHS)}")
+    torch.manual_seed(seed)
+    return PointNetSeg(config.in_dim, config.width, config.global_dim)
+
+
+DEFAULT_MODEL = Path(__file__).parent / "weights" / "local"
+
+
+def load_model(folder: str | Path) -> LearnedContact:
+    """Load a trained model folder (``model.pt`` + ``card.json``); "default" is the bundled model."""
+    folder = DEFAULT_MODEL if str(folder) == "default" else Path(folder)
+    card_path, weights = folder / "card.json", folder / "model.pt"
+    if not card_path.is_file() or not weights.is_file():
+        raise InputError(f"{str(folder)!r} is not a model folder (needs model.pt and card.json); "
+                         "train one with 'sponge train' or use --model default")
+    try:
+        card = json.loads(card_path.read_text())
+        config = NetConfig(**card["net"])
+        net = build_net(config)
+        net.load_state_dict(torch.load(weights, weights_only=True))
+    except (ValueError, KeyError, RuntimeError, TypeError) as exc:
+        raise InputError(f"model in {str(folder)!r} could not be loaded: {str(exc).splitlines()[0]}") from None
+    return LearnedContact(net, config, card)

@@ -1,0 +1,135 @@
+"""Training a learned contact model on a contact dataset (CPU), with early stopping on validation F1."""
+
+from __future__ import annotations
+
+import hashlib
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from sponge.data import dataset_file
+from sponge.data.jobs import SPLIT_NAMES
+from sponge.model.base import contact_metrics
+from sponge.model.nets import LearnedContact, NetConfig, build_net, local_inputs, paper_inputs
+
+
+def file_sha256(path: str | Path) -> str:
+    digest = hashlib.sha256()
+    with open(path, "rb") as handle:
+        for block in iter(lambda: handle.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def _arrays(dataset, split: str, config: NetConfig):
+    """Padded features, labels and masks of every converged press of a split."""
+    feats, labels, masks = [], [], []
+    code = SPLIT_NAMES.index(split)
+    for dish in dataset.dishes.values():
+        rows = np.flatnonzero(dish.presses["converged"] & (dish.presses["split"] == code))
+        if not len(rows):
+            continue
+        maps = dish.contact_maps()
+        for row in rows:
+            index, yaw = int(dish.presses["index"][row]), float(dish.presses["yaw"][row])
+            if config.arch == "local":
+                f, sampled, _, _ = local_inputs(dish.points, dish.normals, index, yaw, config)
+                truth = maps[row, sampled]
+            else:
+                f, truth = paper_inputs(dish.points, dish.normals, index, yaw), maps[row]
+            feats.append(f)
+            labels.append(truth)
+    width = max(len(f) for f in feats)
+    x = np.zeros((len(feats), width, config.in_dim), np.float32)
+    y = np.zeros((len(feats), width), np.float32)
+    m = np.zeros((len(feats), width), bool)
+    for i, (f, t) in enumerate(zip(feats, labels)):
+        x[i, : len(f)], y[i, : len(f)], m[i, : len(f)] = f, t, True
+    return torch.from_numpy(x), torch.from_numpy(y), torch.from_numpy(m)
+
+
+@torch.no_grad()
+def _scores(net, x, m, batch=64):
+    return torch.cat([torch.sigmoid(net(x[i:i + batch], m[i:i + batch])) for i in range(0, len(x), batch)])
+
+
+def train(data: str | Path, arch: str = "local", out: str | Path = "model", epochs: int = 60, batch: int = 32,
+          lr: float = 1e-3, patience: int = 8, seed: int = 0, max_minutes: float | None = None,
+          log=print) -> LearnedContact:
+    """Train, keep the epoch with the best validation F1, tune the threshold on validation, save.
+
+    Returns the trained model (also written to ``out`` with its model card).
+    """
+    torch.manual_seed(seed)
+    rng = np.random.default_rng(seed)
+    dataset = dataset_file.load(data)
+    config = NetConfig(arch=arch)
+    x_train, y_train, m_train = _arrays(dataset, "train", config)
+    x_val, y_val, m_val = _arrays(dataset, "val", config)
+    log(f"train {arch}: {len(x_train)} training and {len(x_val)} validation presses, "
+        f"{x_train.shape[1]} points each, positives {float(y_train[m_train].mean()):.3f}")
+    net = build_net(config, seed)
+    optimiser = torch.optim.Adam(net.parameters(), lr=lr)
+    loss_fn = torch.nn.BCEWithLogitsLoss(reduction="none")
+    best = (-1.0, None, 0)
+    began = time.perf_counter()
+    history = []
+    for epoch in range(1, epochs + 1):
+        net.train()
+        order = rng.permutation(len(x_train))
+        total = 0.0
+        for start in range(0, len(order), batch):
+            idx = torch.from_numpy(order[start:start + batch])
+            x, y, m = x_train[idx], y_train[idx], m_train[idx]
+            loss = (loss_fn(net(x, m), y) * m).sum() / m.sum()
+            optimiser.zero_grad()
+            loss.backward()
+            optimiser.step()
+            total += float(loss.detach()) * len(idx)
+        net.eval()
+        scores = _scores(net, x_val, m_val)
+        val = contact_metrics((scores >= 0.5)[m_val].numpy()[None], y_val[m_val].numpy().astype(bool)[None])
+        history.append({"epoch": epoch, "loss": total / len(order), "val_f1": val["f1"]})
+        log(f"epoch {epoch:3d}  loss {total / len(order):.4f}  val F1 {val['f1']:.4f}  IoU {val['iou']:.4f}  "
+            f"{time.perf_counter() - began:.0f} s")
+        if val["f1"] > best[0]:
+            best = (val["f1"], {k: v.clone() for k, v in net.state_dict().items()}, epoch)
+        elif epoch - best[2] >= patience:
+            log(f"early stop: no better validation F1 for {patience} epochs")
+            break
+        if max_minutes and time.perf_counter() - began > 60 * max_minutes:
+            log(f"time limit of {max_minutes} min reached")
+            break
+    net.load_state_dict(best[1])
+    net.eval()
+    scores = _scores(net, x_val, m_val)[m_val].numpy()
+    truth = y_val[m_val].numpy().astype(bool)
+    thresholds = np.linspace(0.2, 0.8, 25)
+    f1s = [contact_metrics((scores >= t)[None], truth[None])["f1"] for t in thresholds]
+    threshold = float(thresholds[int(np.argmax(f1s))])
+    config = NetConfig(arch=arch, threshold=threshold)
+    model = LearnedContact(net, config)
+    card = {
+        "arch": arch,
+        "dataset": str(Path(data).name),
+        "dataset_sha256": file_sha256(data),
+        "dataset_identity": dataset.identity,
+        "sponge": dataset.settings["sponge"],
+        "label_rule": dataset.settings["label_rule"],
+        "seed": seed,
+        "epochs_run": len(history),
+        "best_epoch": best[2],
+        "train_presses": len(x_train),
+        "val_presses": len(x_val),
+        "val_f1_at_threshold": float(max(f1s)),
+        "threshold": threshold,
+        "train_minutes": round((time.perf_counter() - began) / 60, 2),
+        "history": history,
+        "torch": torch.__version__,
+    }
+    model.card = card
+    model.save(out, card)
+    log(f"best epoch {best[2]}: validation F1 {max(f1s):.4f} at threshold {threshold:.3f}; saved to {out}")
+    return model

@@ -1,0 +1,114 @@
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from sponge.cli import main
+from sponge.data import dataset_file
+from sponge.data.generate import GenerateConfig, generate
+from sponge.data.jobs import TRAIN, parse_dish_spec
+from sponge.model.base import contact_metrics
+from sponge.model.evaluate import evaluate, yaw_after_transform
+from sponge.model.nets import LearnedContact, NetConfig, build_net, load_model
+from sponge.model.rigid import RigidFootprint
+from sponge.model.train import train
+from sponge.perception.camera import PointCloud
+from sponge.sim.frames import tool_rotation
+from sponge.sim.sponge_body import SpongeSpec
+from sponge.sim.validation import grid_cloud
+
+
+def test_metrics_on_a_known_case():
+    truth = np.array([[1, 1, 0, 0, 1]], bool)
+    pred = np.array([[1, 0, 1, 0, 1]], bool)
+    m = contact_metrics(pred, truth)
+    assert m["precision"] == pytest.approx(2 / 3) and m["recall"] == pytest.approx(2 / 3)
+    assert m["f1"] == pytest.approx(2 / 3) and m["iou"] == pytest.approx(0.5)
+
+
+def test_rigid_footprint_on_a_flat_plate_is_the_rectangle():
+    cloud = grid_cloud(0.0, step=0.0037)  # no point exactly on the rectangle's edge
+    centre = cloud.nearest([0, 0, 0])
+    maps = RigidFootprint().predict_maps(cloud, [centre, centre], [0.0, np.pi / 2])
+    length, width = SpongeSpec().size[:2]
+    x, y = (cloud.points[:, :2] - cloud.points[centre, :2]).T
+    assert np.array_equal(maps[0], (np.abs(x) <= length / 2) & (np.abs(y) <= width / 2))
+    assert np.array_equal(maps[1], (np.abs(y) <= length / 2) & (np.abs(x) <= width / 2))
+
+
+def test_yaw_after_transform_names_the_same_placement():
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        normal = rng.normal(size=3)
+        normal[2] = abs(normal[2]) + 0.2
+        normal /= np.linalg.norm(normal)
+        yaw = rng.uniform(-np.pi / 2, np.pi / 2)
+        angle = rng.uniform(-np.pi, np.pi)
+        rotation = np.array([[np.cos(angle), -np.sin(angle), 0], [np.sin(angle), np.cos(angle), 0], [0, 0, 1]])
+        moved = yaw_after_transform(normal, yaw, rotation)
+        assert -np.pi / 2 <= moved <= np.pi / 2
+        x_before = rotation @ tool_rotation(normal, yaw)[:, 0]
+        x_after = tool_rotation(rotation @ normal, moved)[:, 0]
+        assert abs(x_before @ x_after) == pytest.approx(1.0, abs=1e-9)  # same axis, maybe flipped
+
+
+def _random_model(arch):
+    config = NetConfig(arch=arch)
+    return LearnedContact(build_net(config, seed=1), config)
+
+
+def test_local_model_is_pose_invariant_and_paper_model_is_not(bowl, bowl_cloud):
+    rng = np.random.default_rng(2)
+    indices = rng.integers(0, len(bowl_cloud), 6)
+    yaws = rng.uniform(-1.5, 1.5, 6)
+    angle = 0.9
+    rotation = np.array([[np.cos(angle), -np.sin(angle), 0], [np.sin(angle), np.cos(angle), 0], [0, 0, 1]])
+    shift = np.array([0.4, -0.2, 0.1])
+    moved = PointCloud(bowl_cloud.points @ rotation.T + shift, bowl_cloud.normals @ rotation.T,
+                       bowl_cloud.camera_position + shift, bowl_cloud.point_area)
+    moved_yaws = [yaw_after_transform(bowl_cloud.normals[i], y, rotation) for i, y in zip(indices, yaws)]
+    local = _random_model("local")
+    a, b = local.predict(bowl_cloud, indices, yaws), local.predict(moved, indices, moved_yaws)
+    local_change = np.abs(a - b).max()
+    assert a.shape == (6, len(bowl_cloud)) and local_change < 1e-5
+    assert np.all(a[:, np.linalg.norm(bowl_cloud.points - bowl_cloud.points[indices[0]], axis=1) > 0.09][0] == 0)
+    paper = _random_model("paper")
+    paper_change = np.abs(paper.predict(bowl_cloud, indices, yaws) - paper.predict(moved, indices, moved_yaws)).max()
+    assert paper_change > 10 * local_change + 1e-5
+
+
+@pytest.fixture(scope="module")
+def tiny_dataset(tmp_path_factory):
+    path = tmp_path_factory.mktemp("models") / "tiny.h5"
+    dishes = [(e, 12) for e in parse_dish_spec("plate:1", 0, TRAIN)]
+    generate(path, dishes, seed=0, config=GenerateConfig(n_points=512), workers=2, progress=False)
+    return path
+
+
+def test_training_learns_and_round_trips(tiny_dataset, tmp_path):
+    logs = []
+    model = train(tiny_dataset, arch="local", out=tmp_path / "m", epochs=6, patience=10, log=logs.append)
+    history = model.card["history"]
+    assert history[-1]["loss"] < history[0]["loss"]
+    card = json.loads((tmp_path / "m" / "card.json").read_text())
+    assert card["dataset_identity"] == dataset_file.load(tiny_dataset).identity
+    assert card["net"]["arch"] == "local" and 0.2 <= card["threshold"] <= 0.8
+    loaded = load_model(tmp_path / "m")
+    dish = next(iter(dataset_file.load(tiny_dataset).dishes.values()))
+    cloud = PointCloud(dish.points, dish.normals, dish.camera_position, dish.point_area)
+    idx, yaw = dish.presses["index"][:4], dish.presses["yaw"][:4]
+    assert np.allclose(model.predict(cloud, idx, yaw), loaded.predict(cloud, idx, yaw))
+    # Weights are plain tensors: they load with weights_only=True.
+    assert all(isinstance(v, torch.Tensor) for v in torch.load(tmp_path / "m" / "model.pt", weights_only=True).values())
+
+
+def test_evaluate_model_cli(tiny_dataset, tmp_path, capsys):
+    assert main(["evaluate-model", "--data", str(tiny_dataset), "--model", "rigid", "--json"]) == 0
+    result = json.loads(capsys.readouterr().out)
+    assert {"f1", "iou", "precision", "recall", "per_dish"} <= result.keys()
+    assert 0 < result["f1"] < 1 and "posed" in result
+    # The rigid footprint is pose invariant by construction.
+    assert result["posed"]["f1"] == pytest.approx(result["seen"]["f1"], abs=0.02)
+    assert main(["evaluate-model", "--data", str(tiny_dataset), "--model", str(tmp_path / "nothing")]) == 2
+    assert "not a model folder" in capsys.readouterr().err
