@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from scipy.spatial import cKDTree
 from torch import nn
 
 from sponge.exceptions import InputError
@@ -30,24 +31,48 @@ from sponge.sim.frames import tool_rotation
 ARCHS = ("local", "paper")
 
 
-class PointNetSeg(nn.Module):
-    """Per-point logits from per-point features, with a masked global max-pool for context.
+class _Join(nn.Module):
+    """Linear([point, pooled]) without building the concatenation: W_p point + W_g pooled + b.
 
+    The pooled (global) feature is the same for every point of a patch, so its product is computed
+    once per patch and broadcast, which saves most of the memory traffic of a PointNet head.
+    """
+
+    def __init__(self, width: int, global_dim: int, out: int):
+        super().__init__()
+        self.point = nn.Linear(width, out)
+        self.pooled = nn.Linear(global_dim, out, bias=False)
+
+    def forward(self, point: torch.Tensor, pooled: torch.Tensor) -> torch.Tensor:
+        return torch.relu(self.point(point) + self.pooled(pooled))
+
+
+class PointNetSeg(nn.Module):
+    """Per-point logits from per-point features, with masked global max-pools for context.
+
+    ``stages`` rounds of (lift to a global feature, max-pool, mix it back into every point): the
+    second round lets each point see the patch as the first round described it.
     Input (B, P, C) features and (B, P) bool mask; output (B, P) logits.
     """
 
-    def __init__(self, in_dim: int, width: int = 64, global_dim: int = 256):
+    def __init__(self, in_dim: int, width: int = 64, global_dim: int = 128, stages: int = 2):
         super().__init__()
         self.local = nn.Sequential(nn.Linear(in_dim, width), nn.ReLU(), nn.Linear(width, width), nn.ReLU())
-        self.lift = nn.Sequential(nn.Linear(width, 2 * width), nn.ReLU(), nn.Linear(2 * width, global_dim), nn.ReLU())
-        self.head = nn.Sequential(nn.Linear(width + global_dim, 2 * width), nn.ReLU(),
-                                  nn.Linear(2 * width, width), nn.ReLU(), nn.Linear(width, 1))
+        self.lifts = nn.ModuleList(
+            nn.Sequential(nn.Linear(width, 2 * width), nn.ReLU(), nn.Linear(2 * width, global_dim))
+            for _ in range(stages))
+        self.mixes = nn.ModuleList(_Join(width, global_dim, width) for _ in range(stages - 1))
+        self.join = _Join(width, global_dim, 2 * width)
+        self.head = nn.Sequential(nn.Linear(2 * width, width), nn.ReLU(), nn.Linear(width, 1))
 
     def forward(self, features: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
-        local = self.local(features)
-        lifted = self.lift(local).masked_fill(~mask[..., None], -1e4)
-        pooled = lifted.max(dim=1, keepdim=True).values.expand(-1, features.shape[1], -1)
-        return self.head(torch.cat([local, pooled], dim=-1)).squeeze(-1)
+        point = self.local(features)
+        for stage, lift in enumerate(self.lifts):
+            # ReLU after the max-pool: max and ReLU commute, and the pooled tensor is tiny.
+            pooled = torch.relu(lift(point).masked_fill(~mask[..., None], -1e4).amax(dim=1, keepdim=True))
+            if stage < len(self.mixes):
+                point = self.mixes[stage](point, pooled)
+        return self.head(self.join(point, pooled)).squeeze(-1)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -56,9 +81,10 @@ class NetConfig:
 
     arch: str = "local"
     width: int = 64
-    global_dim: int = 256
+    global_dim: int = 128
     radius: float = 0.088  # local: sponge half diagonal (6.8 cm) + 2 cm
     max_points: int = 1024  # local: points per patch
+    stages: int = 2
     threshold: float = 0.5
 
     @property
@@ -141,8 +167,8 @@ class LearnedContact(ContactModel):
                 out[k, sampled] = probs[row, : len(sampled)]
                 if len(crop) > len(sampled):  # the rest of the patch: nearest sampled neighbour
                     rest = np.setdiff1d(crop, sampled, assume_unique=True)
-                    d = torch.cdist(torch.from_numpy(local[rest]), torch.from_numpy(local[sampled]))
-                    out[k, rest] = probs[row, d.argmin(dim=1).numpy()]
+                    _, nearest = cKDTree(local[sampled]).query(local[rest])
+                    out[k, rest] = probs[row, nearest]
         return out
 
     def save(self, folder: str | Path, card: dict) -> None:
@@ -157,7 +183,7 @@ def build_net(config: NetConfig, seed: int = 0) -> PointNetSeg:
     if config.arch not in ARCHS:
         raise InputError(f"unknown architecture {config.arch!r}; use one of {', '.join(ARCHS)}")
     torch.manual_seed(seed)
-    return PointNetSeg(config.in_dim, config.width, config.global_dim)
+    return PointNetSeg(config.in_dim, config.width, config.global_dim, config.stages)
 
 
 DEFAULT_MODEL = Path(__file__).parent / "weights" / "local"

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import time
 from pathlib import Path
@@ -72,6 +73,7 @@ def train(data: str | Path, arch: str = "local", out: str | Path = "model", epoc
         f"{x_train.shape[1]} points each, positives {float(y_train[m_train].mean()):.3f}")
     net = build_net(config, seed)
     optimiser = torch.optim.Adam(net.parameters(), lr=lr)
+    schedule = torch.optim.lr_scheduler.CosineAnnealingLR(optimiser, T_max=epochs, eta_min=lr / 20)
     loss_fn = torch.nn.BCEWithLogitsLoss(reduction="none")
     best = (-1.0, None, 0)
     began = time.perf_counter()
@@ -88,6 +90,7 @@ def train(data: str | Path, arch: str = "local", out: str | Path = "model", epoc
             loss.backward()
             optimiser.step()
             total += float(loss.detach()) * len(idx)
+        schedule.step()
         net.eval()
         scores = _scores(net, x_val, m_val)
         val = contact_metrics((scores >= 0.5)[m_val].numpy()[None], y_val[m_val].numpy().astype(bool)[None])
@@ -109,7 +112,7 @@ def train(data: str | Path, arch: str = "local", out: str | Path = "model", epoc
     thresholds = np.linspace(0.2, 0.8, 25)
     f1s = [contact_metrics((scores >= t)[None], truth[None])["f1"] for t in thresholds]
     threshold = float(thresholds[int(np.argmax(f1s))])
-    config = NetConfig(arch=arch, threshold=threshold)
+    config = dataclasses.replace(config, threshold=threshold)
     model = LearnedContact(net, config)
     card = {
         "arch": arch,

@@ -1,0 +1,59 @@
+"""Contact maps per second, batched, for the local and the paper model on a 2048-point cloud.
+
+Usage: python benchmarks/predict.py [--maps 512] [--repeats 3] [--model default]
+
+Both nets run in one process on the same candidates (random points and yaws on the built-in bowl);
+the figure is the median over repeats, and the ratio between the two is what to compare.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+
+import numpy as np
+import torch
+
+from sponge.geometry.dishes import make_dish
+from sponge.model.nets import LearnedContact, NetConfig, build_net, load_model
+from sponge.model.rigid import RigidFootprint
+from sponge.perception.camera import capture
+
+
+def maps_per_second(model, cloud, indices, yaws, repeats):
+    model.predict(cloud, indices[:8], yaws[:8])  # warm up
+    times = []
+    for _ in range(repeats):
+        began = time.perf_counter()
+        model.predict(cloud, indices, yaws)
+        times.append(time.perf_counter() - began)
+    return len(indices) / statistics.median(times)
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--maps", type=int, default=512)
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--model", default="default", help="local model folder (default: bundled)")
+    args = parser.parse_args()
+    cloud = capture(make_dish("bowl"))
+    rng = np.random.default_rng(0)
+    indices = rng.integers(0, len(cloud), args.maps)
+    yaws = rng.uniform(-np.pi / 2, np.pi / 2, args.maps)
+    try:
+        local = load_model(args.model)
+    except Exception:  # no bundled model yet: time an untrained net of the same shape
+        local = LearnedContact(build_net(NetConfig(arch="local")), NetConfig(arch="local"))
+    paper = LearnedContact(build_net(NetConfig(arch="paper")), NetConfig(arch="paper"))
+    print(f"# predict benchmark: built-in bowl, {len(cloud)} points, {args.maps} maps, "
+          f"torch {torch.__version__}, {torch.get_num_threads()} threads")
+    rates = {}
+    for name, model in (("local", local), ("paper", paper), ("rigid", RigidFootprint())):
+        rates[name] = maps_per_second(model, cloud, indices, yaws, args.repeats)
+        print(f"{name}: {rates[name]:.0f} maps/s")
+    print(f"local / paper: {rates['local'] / rates['paper']:.1f}x")
+
+
+if __name__ == "__main__":
+    main()
