@@ -61,7 +61,7 @@ def test_generation_is_the_same_for_any_worker_count_and_resumes(tmp_path):
     one = generate(tmp_path / "one.h5", small_dishes(), seed=3, config=SMALL, workers=1, progress=False)
     two = generate(tmp_path / "two.h5", small_dishes(), seed=3, config=SMALL, workers=2, progress=False)
     assert_same_presses(one, two)
-    for key, dish in one.dishes.items():
+    for dish in one.dishes.values():
         assert dish.presses["converged"].sum() == dish.target_presses
         assert list(dish.presses["job"]) == list(range(dish.count))  # a prefix of the jobs, no gaps
     # Rerunning a finished file simulates nothing new and changes nothing.

@@ -9,7 +9,7 @@ from sponge.data import dataset_file
 from sponge.data.generate import GenerateConfig, generate
 from sponge.data.jobs import TRAIN, parse_dish_spec
 from sponge.model.base import contact_metrics
-from sponge.model.evaluate import evaluate, yaw_after_transform
+from sponge.model.evaluate import yaw_after_transform
 from sponge.model.nets import LearnedContact, NetConfig, build_net, load_model
 from sponge.model.rigid import RigidFootprint
 from sponge.model.train import train

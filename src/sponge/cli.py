@@ -107,7 +107,7 @@ def cmd_generate(args) -> int:
         dishes += [(e, args.heldout_presses) for e in parse_dish_spec(args.heldout, args.seed, HELDOUT, args.up_axis)]
     dataset = generate(args.out, dishes, seed=args.seed, config=config, workers=args.workers,
                        executor=args.executor, ray_address=args.ray_address, save_every=args.save_every,
-                       command=["sponge", *sys.argv[1:]] if args.command_line is None else args.command_line,
+                       command=["sponge", *sys.argv[1:]],
                        progress=not args.quiet)
     info = dataset_file.summary(dataset)
     print(f"{args.out}: {info['dishes']} dishes, {info['presses']} presses, {info['converged']} converged, "
@@ -223,7 +223,6 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--points", type=int, default=2048, help="points per cloud (default 2048)")
     g.add_argument("--save-every", type=float, default=30.0, help="seconds between saves (default 30)")
     g.add_argument("--quiet", action="store_true", help="no progress bar")
-    g.add_argument("--command-line", nargs="*", help=argparse.SUPPRESS)
     g.set_defaults(func=cmd_generate)
 
     t = sub.add_parser("train", help="train a contact model on a dataset (CPU)")

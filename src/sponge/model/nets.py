@@ -80,8 +80,8 @@ class NetConfig:
     """Architecture and input settings of a learned model (stored in its model card)."""
 
     arch: str = "local"
-    width: int = 64
-    global_dim: int = 128
+    width: int = 96
+    global_dim: int = 256
     radius: float = 0.088  # local: sponge half diagonal (6.8 cm) + 2 cm
     max_points: int = 1024  # local: points per patch
     stages: int = 2

@@ -16,6 +16,9 @@ from sponge.model.base import contact_metrics
 from sponge.model.nets import LearnedContact, NetConfig, build_net, local_inputs, paper_inputs
 
 
+TRAIN_POINTS = 512
+
+
 def file_sha256(path: str | Path) -> str:
     digest = hashlib.sha256()
     with open(path, "rb") as handle:
@@ -25,8 +28,12 @@ def file_sha256(path: str | Path) -> str:
 
 
 def _arrays(dataset, split: str, config: NetConfig):
-    """Padded features, labels and masks of every converged press of a split."""
-    feats, labels, masks = [], [], []
+    """Padded features, labels and masks of every converged press of a split.
+
+    Local patches are subsampled to ``TRAIN_POINTS`` for training (the per-point network and the
+    max-pool do not depend on the count); predictions use the model's ``max_points``.
+    """
+    feats, labels = [], []
     code = SPLIT_NAMES.index(split)
     for dish in dataset.dishes.values():
         rows = np.flatnonzero(dish.presses["converged"] & (dish.presses["split"] == code))
@@ -36,7 +43,8 @@ def _arrays(dataset, split: str, config: NetConfig):
         for row in rows:
             index, yaw = int(dish.presses["index"][row]), float(dish.presses["yaw"][row])
             if config.arch == "local":
-                f, sampled, _, _ = local_inputs(dish.points, dish.normals, index, yaw, config)
+                f, sampled, _, _ = local_inputs(dish.points, dish.normals, index, yaw,
+                                                dataclasses.replace(config, max_points=TRAIN_POINTS))
                 truth = maps[row, sampled]
             else:
                 f, truth = paper_inputs(dish.points, dish.normals, index, yaw), maps[row]
