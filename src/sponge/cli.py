@@ -149,7 +149,7 @@ def cmd_train(args) -> int:
     if args.epochs < 1 or args.batch < 1:
         raise SpongeError("--epochs and --batch must be at least 1")
     train(args.data, arch=args.arch, out=args.out, epochs=args.epochs, batch=args.batch, lr=args.lr,
-          patience=args.patience, seed=args.seed, max_minutes=args.max_minutes)
+          patience=args.patience, seed=args.seed, max_minutes=args.max_minutes, command=["sponge", *sys.argv[1:]])
     return 0
 
 
@@ -231,8 +231,8 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--out", required=True, help="folder for model.pt and card.json")
     t.add_argument("--epochs", type=int, default=60)
     t.add_argument("--batch", type=int, default=32)
-    t.add_argument("--lr", type=float, default=1e-3)
-    t.add_argument("--patience", type=int, default=8, help="early stopping patience in epochs")
+    t.add_argument("--lr", type=float, default=2e-3)
+    t.add_argument("--patience", type=int, default=10, help="early stopping patience in epochs")
     t.add_argument("--seed", type=int, default=0)
     t.add_argument("--max-minutes", type=float, help="stop training after this long")
     t.set_defaults(func=cmd_train)

@@ -65,8 +65,8 @@ def _scores(net, x, m, batch=64):
 
 
 def train(data: str | Path, arch: str = "local", out: str | Path = "model", epochs: int = 60, batch: int = 32,
-          lr: float = 1e-3, patience: int = 8, seed: int = 0, max_minutes: float | None = None,
-          log=print) -> LearnedContact:
+          lr: float = 2e-3, patience: int = 10, seed: int = 0, max_minutes: float | None = None,
+          log=print, command: list[str] | None = None) -> LearnedContact:
     """Train, keep the epoch with the best validation F1, tune the threshold on validation, save.
 
     Returns the trained model (also written to ``out`` with its model card).
@@ -139,6 +139,10 @@ def train(data: str | Path, arch: str = "local", out: str | Path = "model", epoc
         "train_minutes": round((time.perf_counter() - began) / 60, 2),
         "history": history,
         "torch": torch.__version__,
+        "threads": torch.get_num_threads(),
+        "command": command or [],
+        "settings": {"epochs": epochs, "batch": batch, "lr": lr, "patience": patience, "max_minutes": max_minutes,
+                     "train_points": TRAIN_POINTS},
     }
     model.card = card
     model.save(out, card)

@@ -1,4 +1,4 @@
-"""Picture of a contact dataset: a few contact maps of each dish, seen from above."""
+"""Picture of a contact dataset: a few contact maps of each dish family, seen from above."""
 
 from __future__ import annotations
 
@@ -10,23 +10,29 @@ import numpy as np
 from sponge.data.dataset_file import ContactDataset
 
 
-def save_dataset_png(path: str | Path, dataset: ContactDataset, per_dish: int = 3, seed: int = 0) -> None:
-    """One row per dish, ``per_dish`` random converged presses each (contact in red, press point x)."""
+def save_dataset_png(path: str | Path, dataset: ContactDataset, per_row: int = 4, seed: int = 0) -> None:
+    """One row per dish family (and per mesh file), ``per_row`` random converged presses each.
+
+    Contact points in red, the press point as a cross, the cloud in grey, seen from above.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    dishes = [d for d in dataset.dishes.values() if d.presses["converged"].any()]
+    groups: dict[str, list] = {}
+    for dish in dataset.dishes.values():
+        if dish.presses["converged"].any():
+            family = dish.source.get("family") or dish.name
+            groups.setdefault(family, []).append(dish)
     rng = np.random.default_rng(seed)
-    fig, axes = plt.subplots(len(dishes), per_dish, figsize=(2.6 * per_dish, 2.5 * len(dishes)), squeeze=False)
-    for row, dish in zip(axes, dishes):
-        maps = dish.contact_maps()
-        chosen = rng.choice(np.flatnonzero(dish.presses["converged"]), min(per_dish, int(dish.presses["converged"].sum())),
-                            replace=False)
-        pts = dish.points * 100
-        for ax, press in zip(row, chosen):
-            hit = maps[press]
+    fig, axes = plt.subplots(len(groups), per_row, figsize=(2.6 * per_row, 2.6 * len(groups)), squeeze=False)
+    for row, (family, dishes) in zip(axes, groups.items()):
+        choices = [(d, r) for d in dishes for r in np.flatnonzero(d.presses["converged"])]
+        picked = [choices[i] for i in rng.choice(len(choices), min(per_row, len(choices)), replace=False)]
+        for ax, (dish, press) in zip(row, picked):
+            hit = dish.contact_maps()[press]
+            pts = dish.points * 100  # centimetres
             ax.scatter(pts[~hit, 0], pts[~hit, 1], s=1, c="#b8c4d0")
             ax.scatter(pts[hit, 0], pts[hit, 1], s=3, c="#d62728")
             ax.scatter(*pts[dish.presses["index"][press], :2], s=40, marker="x", c="black")
@@ -34,8 +40,8 @@ def save_dataset_png(path: str | Path, dataset: ContactDataset, per_dish: int = 
             ax.set_xticks([])
             ax.set_yticks([])
             ax.set_title(f"{dish.key} ({dish.role})\nyaw {np.degrees(dish.presses['yaw'][press]):.0f} deg, "
-                         f"{int(hit.sum())} pts", fontsize=7)
-        for ax in row[len(chosen):]:
+                         f"{int(hit.sum())} points", fontsize=7)
+        for ax in row[len(picked):]:
             ax.axis("off")
     fig.tight_layout()
     path = Path(path)
