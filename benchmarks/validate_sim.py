@@ -15,8 +15,14 @@ from sponge.perception.camera import capture
 from sponge.sim.press import PressSpec, press
 from sponge.sim.scene import PressScene, SimSpec
 from sponge.sim.sponge_body import SpongeSpec
-from sponge.sim.validation import (RIGID_YOUNG, bonded_block_stiffness, compression_stiffness, grid_cloud, slab,
-                                   unconfined_stiffness)
+from sponge.sim.validation import (
+    RIGID_YOUNG,
+    bonded_block_stiffness,
+    compression_stiffness,
+    grid_cloud,
+    slab,
+    unconfined_stiffness,
+)
 
 
 def main():

@@ -1,6 +1,7 @@
 import os
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from sponge.geometry.dishes import make_dish
@@ -32,3 +33,10 @@ def bowl():
 @pytest.fixture(scope="session")
 def bowl_cloud(bowl):
     return capture(bowl)
+
+
+def random_upward_normal(rng) -> np.ndarray:
+    """A random unit normal that a camera above could see (positive z, not grazing)."""
+    normal = rng.normal(size=3)
+    normal[2] = abs(normal[2]) + 0.2
+    return normal / np.linalg.norm(normal)

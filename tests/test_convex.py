@@ -1,8 +1,8 @@
 import numpy as np
 import pytest
 import trimesh
-
 from conftest import ycb
+
 from sponge.geometry import convex
 from sponge.geometry.dishes import Dish
 from sponge.geometry.mesh_io import load_dish

@@ -3,8 +3,8 @@ import pytest
 import trimesh
 
 from sponge.exceptions import InputError
-from sponge.geometry.dishes import FAMILIES, make_dish, sample_dish, dish_from_source
 from sponge.geometry.convex import convex_parts
+from sponge.geometry.dishes import FAMILIES, dish_from_source, make_dish, sample_dish
 
 
 @pytest.mark.parametrize("family", FAMILIES)

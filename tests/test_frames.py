@@ -1,5 +1,6 @@
 import numpy as np
 import pytest
+from conftest import random_upward_normal
 
 from sponge.sim.frames import tool_rotation
 
@@ -7,9 +8,7 @@ from sponge.sim.frames import tool_rotation
 def test_tool_rotation_is_a_frame_on_the_normal():
     rng = np.random.default_rng(0)
     for _ in range(50):
-        normal = rng.normal(size=3)
-        normal[2] = abs(normal[2]) + 0.05
-        normal /= np.linalg.norm(normal)
+        normal = random_upward_normal(rng)
         rotation = tool_rotation(normal, rng.uniform(-np.pi, np.pi))
         assert np.allclose(rotation.T @ rotation, np.eye(3), atol=1e-12)
         assert np.linalg.det(rotation) == pytest.approx(1.0)

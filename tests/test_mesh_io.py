@@ -1,8 +1,8 @@
 import numpy as np
 import pytest
 import trimesh
-
 from conftest import ycb
+
 from sponge.exceptions import InputError
 from sponge.geometry.mesh_io import load_dish, resolve_dish, up_axis_rotation
 

@@ -3,6 +3,7 @@ import json
 import numpy as np
 import pytest
 import torch
+from conftest import random_upward_normal
 
 from sponge.cli import main
 from sponge.data import dataset_file
@@ -40,9 +41,7 @@ def test_rigid_footprint_on_a_flat_plate_is_the_rectangle():
 def test_yaw_after_transform_names_the_same_placement():
     rng = np.random.default_rng(0)
     for _ in range(20):
-        normal = rng.normal(size=3)
-        normal[2] = abs(normal[2]) + 0.2
-        normal /= np.linalg.norm(normal)
+        normal = random_upward_normal(rng)
         yaw = rng.uniform(-np.pi / 2, np.pi / 2)
         angle = rng.uniform(-np.pi, np.pi)
         rotation = np.array([[np.cos(angle), -np.sin(angle), 0], [np.sin(angle), np.cos(angle), 0], [0, 0, 1]])

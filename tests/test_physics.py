@@ -9,8 +9,14 @@ from sponge.perception.camera import capture
 from sponge.sim.press import PressSpec, press
 from sponge.sim.scene import PressScene, SimSpec
 from sponge.sim.sponge_body import SpongeSpec
-from sponge.sim.validation import (RIGID_YOUNG, bonded_block_stiffness, compression_stiffness, grid_cloud, slab,
-                                   unconfined_stiffness)
+from sponge.sim.validation import (
+    RIGID_YOUNG,
+    bonded_block_stiffness,
+    compression_stiffness,
+    grid_cloud,
+    slab,
+    unconfined_stiffness,
+)
 
 pytestmark = pytest.mark.slow
 
@@ -130,6 +136,7 @@ def test_random_bowl_presses_converge(bowl, bowl_cloud):
 
 def test_press_in_a_real_ycb_bowl():
     from conftest import ycb
+
     from sponge.geometry.mesh_io import load_dish
 
     dish = load_dish(ycb("bowl"), up_axis="y")

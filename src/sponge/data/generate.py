@@ -210,7 +210,6 @@ def generate(
 
     pool = make_executor(executor, workers, ray_address)
     handles: dict = {}
-    cloud_refs: dict = {}
     began = time.perf_counter()
     last_save = began
     simulated = failed = 0
@@ -226,9 +225,7 @@ def generate(
                     draw = draw_press(seed, key, state.record.role, job, config.n_points, config.force_range,
                                       config.young_range, config.press.force, config.sponge.young)
                     record = state.record
-                    if key not in cloud_refs:
-                        cloud_refs[key] = (record.points, record.normals)
-                    task = PressTask(entries[key], *cloud_refs[key], record.point_area, draw,
+                    task = PressTask(entries[key], record.points, record.normals, record.point_area, draw,
                                      config.sponge.to_dict(), config.sim.to_dict(), config.press.to_dict(),
                                      config.rule.to_dict())
                     handles[pool.submit(task)] = (key, job)

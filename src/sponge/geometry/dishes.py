@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
-import json
 
 import numpy as np
 import trimesh
@@ -53,9 +52,6 @@ class Dish:
         digest.update(np.ascontiguousarray(self.mesh.vertices, dtype=np.float64).tobytes())
         digest.update(np.ascontiguousarray(self.mesh.faces, dtype=np.int64).tobytes())
         return digest.hexdigest()
-
-    def describe(self) -> str:
-        return json.dumps(self.source, sort_keys=True)
 
 
 # --------------------------------------------------------------------------------------------

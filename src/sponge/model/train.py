@@ -15,7 +15,6 @@ from sponge.data.jobs import SPLIT_NAMES
 from sponge.model.base import contact_metrics
 from sponge.model.nets import LearnedContact, NetConfig, build_net, local_inputs, paper_inputs
 
-
 TRAIN_POINTS = 512
 
 

@@ -29,11 +29,3 @@ def tool_rotation(normal, yaw: float) -> np.ndarray:
     spin = np.array([[cy, -sy, 0.0], [sy, cy, 0.0], [0.0, 0.0, 1.0]])
     return base @ spin
 
-
-def rotation_to_quaternion(rotation: np.ndarray) -> np.ndarray:
-    """(4,) float quaternion (w, x, y, z) of a rotation matrix."""
-    import mujoco
-
-    quat = np.zeros(4)
-    mujoco.mju_mat2Quat(quat, np.asarray(rotation, dtype=float).ravel())
-    return quat

@@ -201,14 +201,12 @@ def press(
     max_steps = int(np.ceil(spec.max_time / dt))
     calm = 0
     touched = False
-    failure = "timeout: the force did not settle at the target"
+    blocked = bottom0 is None
+    failure = ("blocked: no collision-free start for the sponge within reach of this point" if blocked
+               else "timeout: the force did not settle at the target")
     net = 0.0
     step = 0
-    for step in range(1, max_steps + 1):
-        if bottom0 is None:
-            failure = "blocked: no collision-free start for the sponge within reach of this point"
-            step = 0
-            break
+    for step in range(1, 0 if blocked else max_steps + 1):
         mujoco.mj_step(m, d)
         net = float(d.qfrc_constraint[scene.rail_dof])
         if not np.isfinite(net) or not np.all(np.isfinite(d.qvel)):
@@ -237,8 +235,7 @@ def press(
     converged = failure == ""
     labels = np.zeros(len(cloud), dtype=bool)
     if converged:
-        labels = contact_map(cloud.points, nodes, forces, scene.sponge.boundary_triangles(),
-                             scene.sponge.radius, rule)
+        labels = contact_map(cloud.points, nodes, forces, scene.boundary, scene.sponge.radius, rule)
     finger = np.array([0.0, 0.0, float(d.qpos[scene.rail_qpos])])
     return PressResult(
         converged=converged,

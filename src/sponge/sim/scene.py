@@ -123,6 +123,7 @@ class PressScene:
         self.rail_qpos = int(self.model.joint("rail").qposadr[0])
         self.flex_id = 0
         self.elem_vertices = self._element_vertices()
+        self.boundary = sponge.boundary_triangles()
         # Dense samples of the dish surface with their normals, for finding the start height.
         samples, faces = dish.mesh.sample(20000, return_index=True, seed=0)
         self.surface_points = np.concatenate([samples, dish.mesh.vertices])

@@ -5,7 +5,6 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-
 from sponge.perception.camera import PointCloud
 from sponge.sim.press import PressResult
 
