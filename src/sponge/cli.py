@@ -32,6 +32,18 @@ def _finite(value: float, what: str) -> float:
     return value
 
 
+def _positive(value: float, what: str, unit: str) -> float:
+    if not (_finite(value, what) > 0):
+        raise SpongeError(f"{what} must be positive ({unit}), got {value}")
+    return value
+
+
+def _points(value: int) -> int:
+    if value < 16:
+        raise SpongeError(f"--points must be at least 16, got {value}")
+    return value
+
+
 def cmd_press(args) -> int:
     import numpy as np
 
@@ -42,12 +54,10 @@ def cmd_press(args) -> int:
     from sponge.sim.sponge_body import SpongeSpec
 
     yaw = _finite(args.yaw, "--yaw")
-    force = _finite(args.force, "--force")
-    if force <= 0:
-        raise SpongeError(f"--force must be positive (newtons), got {force}")
+    force = _positive(args.force, "--force", "newtons")
     sponge = SpongeSpec() if args.young is None else SpongeSpec(young=_finite(args.young, "--young"))
     dish = resolve_dish(args.dish, args.up_axis)
-    cloud = capture(dish, n_points=args.points)
+    cloud = capture(dish, n_points=_points(args.points))
     if args.at is not None:
         index = cloud.nearest(_floats(args.at, 3, "--at"))
     else:
@@ -91,14 +101,9 @@ def cmd_generate(args) -> int:
 
     if args.presses < 1 or args.heldout_presses < 1:
         raise SpongeError("--presses and --heldout-presses must be at least 1")
-    if args.points < 16:
-        raise SpongeError(f"--points must be at least 16, got {args.points}")
-    force = _finite(args.force, "--force")
-    if force <= 0:
-        raise SpongeError(f"--force must be positive (newtons), got {force}")
     config = GenerateConfig(
-        press=PressSpec(force=force),
-        n_points=args.points,
+        press=PressSpec(force=_positive(args.force, "--force", "newtons")),
+        n_points=_points(args.points),
         force_range=_range(args.force_range, "--force-range"),
         young_range=_range(args.young_range, "--young-range"),
     )

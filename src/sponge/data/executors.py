@@ -44,9 +44,7 @@ def run_press_task(task: PressTask) -> tuple[str, dict]:
     from sponge.sim.scene import PressScene, SimSpec
     from sponge.sim.sponge_body import SpongeSpec
 
-    sponge = SpongeSpec(**{**task.sponge, "young": task.draw.young,
-                           "size": tuple(task.sponge["size"]), "count": tuple(task.sponge["count"]),
-                           "pad_size": tuple(task.sponge["pad_size"])})
+    sponge = SpongeSpec.from_dict({**task.sponge, "young": task.draw.young})
     key = (task.entry, sponge)
     if key not in _SCENES:
         if len(_SCENES) > 8:
