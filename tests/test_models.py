@@ -98,6 +98,12 @@ def test_training_learns_and_round_trips(tiny_dataset, tmp_path):
     cloud = PointCloud(dish.points, dish.normals, dish.camera_position, dish.point_area)
     idx, yaw = dish.presses["index"][:4], dish.presses["yaw"][:4]
     assert np.allclose(model.predict(cloud, idx, yaw), loaded.predict(cloud, idx, yaw))
+    # Training further from these weights starts where the first run ended.
+    further = train(tiny_dataset, arch="local", out=tmp_path / "m2", epochs=1, init=tmp_path / "m", log=logs.append)
+    assert further.card["init"] == str(tmp_path / "m")
+    assert further.card["history"][0]["loss"] < history[0]["loss"]
+    with pytest.raises(Exception, match="not 'paper'"):
+        train(tiny_dataset, arch="paper", out=tmp_path / "m3", epochs=1, init=tmp_path / "m", log=logs.append)
     # Weights are plain tensors: they load with weights_only=True.
     assert all(isinstance(v, torch.Tensor) for v in torch.load(tmp_path / "m" / "model.pt", weights_only=True).values())
 

@@ -154,7 +154,8 @@ def cmd_train(args) -> int:
     if args.epochs < 1 or args.batch < 1:
         raise SpongeError("--epochs and --batch must be at least 1")
     train(args.data, arch=args.arch, out=args.out, epochs=args.epochs, batch=args.batch, lr=args.lr,
-          patience=args.patience, seed=args.seed, max_minutes=args.max_minutes, command=["sponge", *sys.argv[1:]])
+          patience=args.patience, seed=args.seed, max_minutes=args.max_minutes, command=["sponge", *sys.argv[1:]],
+          init=args.init)
     return 0
 
 
@@ -240,6 +241,7 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--patience", type=int, default=10, help="early stopping patience in epochs")
     t.add_argument("--seed", type=int, default=0)
     t.add_argument("--max-minutes", type=float, help="stop training after this long")
+    t.add_argument("--init", help="start from this trained model folder (same --arch) and train further")
     t.set_defaults(func=cmd_train)
 
     e = sub.add_parser("evaluate-model", help="precision, recall, F1, IoU of a contact model on a dataset")

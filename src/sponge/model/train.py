@@ -12,6 +12,7 @@ import torch
 
 from sponge.data import dataset_file
 from sponge.data.jobs import SPLIT_NAMES
+from sponge.exceptions import InputError
 from sponge.model.base import contact_metrics
 from sponge.model.nets import LearnedContact, NetConfig, build_net, local_inputs, paper_inputs
 
@@ -65,9 +66,10 @@ def _scores(net, x, m, batch=64):
 
 def train(data: str | Path, arch: str = "local", out: str | Path = "model", epochs: int = 60, batch: int = 32,
           lr: float = 2e-3, patience: int = 10, seed: int = 0, max_minutes: float | None = None,
-          log=print, command: list[str] | None = None) -> LearnedContact:
+          log=print, command: list[str] | None = None, init: str | Path | None = None) -> LearnedContact:
     """Train, keep the epoch with the best validation F1, tune the threshold on validation, save.
 
+    ``init`` starts from a trained model folder's weights (same architecture) to train further.
     Returns the trained model (also written to ``out`` with its model card).
     """
     torch.manual_seed(seed)
@@ -79,6 +81,14 @@ def train(data: str | Path, arch: str = "local", out: str | Path = "model", epoc
     log(f"train {arch}: {len(x_train)} training and {len(x_val)} validation presses, "
         f"{x_train.shape[1]} points each, positives {float(y_train[m_train].mean()):.3f}")
     net = build_net(config, seed)
+    if init is not None:
+        from sponge.model.nets import load_model
+
+        start = load_model(init)
+        if start.config.arch != arch:
+            raise InputError(f"--init model is a {start.config.arch!r} model, not {arch!r}")
+        config = dataclasses.replace(start.config, threshold=0.5)
+        net = start.net
     optimiser = torch.optim.Adam(net.parameters(), lr=lr)
     schedule = torch.optim.lr_scheduler.CosineAnnealingLR(optimiser, T_max=epochs, eta_min=lr / 20)
     loss_fn = torch.nn.BCEWithLogitsLoss(reduction="none")
@@ -140,6 +150,7 @@ def train(data: str | Path, arch: str = "local", out: str | Path = "model", epoc
         "torch": torch.__version__,
         "threads": torch.get_num_threads(),
         "command": command or [],
+        "init": str(init) if init is not None else None,
         "settings": {"epochs": epochs, "batch": batch, "lr": lr, "patience": patience, "max_minutes": max_minutes,
                      "train_points": TRAIN_POINTS},
     }
