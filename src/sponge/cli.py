@@ -274,6 +274,11 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("sponge: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # e.g. `sponge dataset info FILE | head`: the reader left, not an error
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
 
 
 if __name__ == "__main__":

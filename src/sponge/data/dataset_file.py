@@ -202,9 +202,12 @@ def new_attrs(settings: dict, seed: int, command: list[str]) -> dict:
 def summary(dataset: ContactDataset) -> dict:
     """Counts per dish, failure rate, label balance and the settings, as a JSON-ready dict."""
     per_dish = {}
+    positives = cells = 0
     for key, dish in dataset.dishes.items():
         ok = dish.presses["converged"]
         maps = dish.contact_maps()[ok] if ok.any() else np.zeros((0, len(dish.points)), bool)
+        positives += int(maps.sum())
+        cells += maps.size
         failures = {FAILURE_CODES[c]: int((dish.presses["failure"] == c).sum())
                     for c in range(1, len(FAILURE_CODES)) if (dish.presses["failure"] == c).any()}
         per_dish[key] = {
@@ -221,8 +224,6 @@ def summary(dataset: ContactDataset) -> dict:
                        for i, name in enumerate(("train", "val", "test", "heldout"))},
         }
     totals = dataset.totals()
-    positives = sum((d.contact_maps()[d.presses["converged"]]).sum() for d in dataset.dishes.values())
-    cells = sum(int(d.presses["converged"].sum()) * len(d.points) for d in dataset.dishes.values())
     return {
         **totals,
         "failure_rate": round(totals["failed"] / totals["presses"], 4) if totals["presses"] else 0.0,
