@@ -23,9 +23,9 @@ system-deps:
 
 demo: $(STAMP)
 	@mkdir -p out/demo
-	$(BIN)/sponge press --dish bowl --at 0.05,0,0.015 --yaw 30 --png out/demo/press.png --json > out/demo/press.json
-	@cat out/demo/press.json
-	@echo "wrote out/demo/press.png and out/demo/press.json"
+	$(BIN)/sponge plan --dish bowl --model default --planner ilp --out out/demo --json > out/demo/summary.json
+	@cat out/demo/summary.json
+	@echo "wrote out/demo/plan.json (waypoints), out/demo/plan.png (picture), out/demo/plan.html (3D view)"
 
 test: $(STAMP)
 	$(BIN)/python -m pytest

@@ -194,6 +194,89 @@ def cmd_evaluate_model(args) -> int:
     return 0
 
 
+def _target(text: str):
+    if text == "max":
+        return None
+    try:
+        value = float(text)
+    except ValueError:
+        value = float("nan")
+    if not 0 < value <= 1:
+        raise SpongeError(f"--target must be a coverage fraction in (0, 1] or 'max', got {text!r}")
+    return value
+
+
+def _model_record(name: str, model) -> dict:
+    card = getattr(model, "card", {}) or {}
+    return {"name": model.name, "path": name, "arch": card.get("net", {}).get("arch", model.name),
+            "dataset": card.get("dataset"), "threshold": float(model.threshold)}
+
+
+def cmd_plan(args) -> int:
+    import dataclasses
+    from pathlib import Path
+
+    from sponge.geometry.dishes import place_dish
+    from sponge.perception.camera import capture
+    from sponge.plan.plan_file import plan_record, write_json
+    from sponge.plan.planner import PLANNERS, PlanSettings, plan_coverage
+    from sponge.sim.press import PressSpec
+    from sponge.sim.sponge_body import SpongeSpec
+
+    if args.planner not in PLANNERS:
+        raise SpongeError(f"unknown --planner {args.planner!r}; use one of {', '.join(PLANNERS)}")
+    if (args.dish is None) == (args.cloud is None):
+        raise SpongeError("give exactly one of --dish NAME|MESH and --cloud FILE")
+    yaws = tuple(_floats(args.yaws, len(args.yaws.split(",")), "--yaws"))
+    settings = PlanSettings(planner=args.planner, target=_target(args.target), centres=args.centres,
+                            yaws_deg=yaws, seed=args.seed,
+                            time_limit=_positive(args.time_limit, "--time-limit", "seconds"))
+    sponge = SpongeSpec()
+    press = PressSpec(force=_positive(args.force, "--force", "newtons"))
+    start = _floats(args.start, 3, "--start") if args.start else None
+    model = resolve_model(args.model, sponge)
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise SpongeError(f"--out {args.out!r} is a file; give a folder for plan.json, plan.png and plan.html")
+    if args.cloud is not None:
+        from sponge.perception.cloud_io import load_cloud
+
+        cloud, source = load_cloud(args.cloud, args.up_axis, n_points=_points(args.points))
+        name = Path(args.cloud).stem
+    else:
+        from sponge.geometry.mesh_io import resolve_dish
+
+        dish = resolve_dish(args.dish, args.up_axis)
+        if args.place:
+            yaw, *shift = _floats(args.place, 4, "--place")
+            dish = place_dish(dish, yaw, shift)
+        cloud = capture(dish, n_points=_points(args.points))
+        source, name = dish.source, dish.name
+    plan = plan_coverage(cloud, model, settings, start, sponge, press)
+    record = plan_record(plan, cloud, dish={"name": name, "source": source}, model=_model_record(args.model, model),
+                         sponge=dataclasses.asdict(sponge), press=press.to_dict(), start=start,
+                         command=["sponge", *sys.argv[1:]])
+    out.mkdir(parents=True, exist_ok=True)
+    write_json(out / "plan.json", record)
+    summary = record["summary"]
+    title = (f"{name}: {summary['waypoints']} presses ({args.planner}, {model.name} model), predicted coverage "
+             f"{summary['predicted_coverage']:.1%}, path {summary['path_length_m']:.2f} m")
+    from sponge.viz.plan_html import save_plan_html
+    from sponge.viz.plan_png import save_plan_png
+
+    save_plan_png(out / "plan.png", cloud, plan.indices, plan.yaws, plan.counts, sponge.size, title, start)
+    save_plan_html(out / "plan.html", cloud, plan.indices, plan.yaws, plan.counts, sponge.size, title, start)
+    if args.json:
+        print(json.dumps({k: v for k, v in summary.items() if k != "timings"} | {"out": str(out)}))
+        return 0
+    bound = "" if summary["lower_bound"] is None else f" (lower bound {summary['lower_bound']})"
+    print(f"{name}: {summary['waypoints']} presses{bound}, predicted coverage {summary['predicted_coverage']:.2%}, "
+          f"path {summary['path_length_m']:.3f} m, {summary['candidates']} candidates scored, "
+          f"{summary['unreachable_points']} points no candidate reaches, {summary['plan_time_s']:.2f} s")
+    print(f"wrote {out / 'plan.json'}, {out / 'plan.png'}, {out / 'plan.html'}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="sponge", description="Deformation-aware coverage planning with a soft sponge.")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -250,6 +333,25 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--json", action="store_true")
     e.add_argument("--no-posed", action="store_true", help="skip the rotated and shifted copies")
     e.set_defaults(func=cmd_evaluate_model)
+
+    pl = sub.add_parser("plan", help="plan presses that cover a dish, and their order")
+    pl.add_argument("--dish", help="bowl, plate, pan, square, or a mesh file (OBJ/STL/PLY)")
+    pl.add_argument("--cloud", help="a point cloud of the dish instead (.npy/.xyz/.ply/.pcd, metres)")
+    pl.add_argument("--up-axis", default="z", choices=["x", "y", "z"], help="up axis of a mesh or cloud file")
+    pl.add_argument("--place", help="YAW,X,Y,Z: turn the dish by YAW degrees about the vertical and shift it (m)")
+    pl.add_argument("--model", default="default", help="default (bundled), rigid, or a model folder")
+    pl.add_argument("--planner", default="ilp", help="ilp (default), greedy, or paper")
+    pl.add_argument("--target", default="1.0", help="fraction of points to cover (default 1.0), or max")
+    pl.add_argument("--centres", type=int, default=128, help="candidate press points (default 128)")
+    pl.add_argument("--yaws", default="-45,0,45,90", help="candidate yaws in degrees (default -45,0,45,90)")
+    pl.add_argument("--start", help="X,Y,Z: the tool's start position (m), where the tour begins")
+    pl.add_argument("--time-limit", type=float, default=1.0, help="seconds for the integer program (default 1)")
+    pl.add_argument("--force", type=float, default=5.0, help="press force in newtons (default 5)")
+    pl.add_argument("--points", type=int, default=2048, help="points in the cloud (default 2048)")
+    pl.add_argument("--seed", type=int, default=0)
+    pl.add_argument("--out", required=True, help="folder for plan.json, plan.png and plan.html")
+    pl.add_argument("--json", action="store_true", help="print a one-object JSON summary")
+    pl.set_defaults(func=cmd_plan)
 
     d = sub.add_parser("dataset", help="inspect a contact dataset")
     dsub = d.add_subparsers(dest="dataset_command", required=True, parser_class=_Parser)

@@ -366,13 +366,35 @@ def sample_dish(family: str, seed: int) -> Dish:
 
 
 def dish_from_source(source: dict) -> Dish:
-    """Rebuild a dish from its ``source`` record (procedural or loaded)."""
+    """Rebuild a dish from its ``source`` record (procedural or loaded, and placed if it was)."""
     if "family" in source:
         dish = make_dish(source["family"], **source["params"])
-        return dataclasses.replace(dish, source=dict(source))
-    from sponge.geometry.mesh_io import load_dish
+        dish = dataclasses.replace(dish, source={k: v for k, v in source.items() if k != "placement"})
+    else:
+        from sponge.geometry.mesh_io import load_dish
 
-    return load_dish(source["path"], up_axis=source.get("up_axis", "z"))
+        dish = load_dish(source["path"], up_axis=source.get("up_axis", "z"))
+    if "placement" in source:
+        dish = place_dish(dish, source["placement"]["yaw_deg"], source["placement"]["translation"])
+    return dish
+
+
+def placement_transform(yaw_deg: float, translation) -> tuple[np.ndarray, np.ndarray]:
+    """(rotation, translation) of a placement: a turn about the vertical, then a shift."""
+    c, s = np.cos(np.radians(yaw_deg)), np.sin(np.radians(yaw_deg))
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]), np.asarray(translation, dtype=float)
+
+
+def place_dish(dish: Dish, yaw_deg: float, translation) -> Dish:
+    """The dish turned by ``yaw_deg`` about the vertical and shifted by ``translation`` (m).
+
+    The placement is recorded in ``source`` so that the placed dish can be rebuilt exactly.
+    """
+    rotation, shift = placement_transform(yaw_deg, translation)
+    mesh = trimesh.Trimesh(dish.mesh.vertices @ rotation.T + shift, dish.mesh.faces, process=False)
+    parts = None if dish.convex_parts is None else tuple(p @ rotation.T + shift for p in dish.convex_parts)
+    placement = {"yaw_deg": float(yaw_deg), "translation": [float(v) for v in shift]}
+    return Dish(dish.name, mesh, parts, dict(dish.source, placement=placement))
 
 
 def _check_positive(**values):

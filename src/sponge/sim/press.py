@@ -146,16 +146,26 @@ def _barycentric(corners: np.ndarray, point: np.ndarray) -> np.ndarray:
 def start_height(scene: PressScene, rotation: np.ndarray, translation: np.ndarray, spec: PressSpec) -> float | None:
     """Height of the sponge's bottom face at the start, or None when there is no free start in reach.
 
-    The start is the first collision-free slot above the contact point: climbing from the contact
-    point, the sponge's box (footprint x thickness + clearance) is raised above every dish surface
-    point inside it until none is left. Surfaces that rise under the footprint (a bowl's wall at the
-    sponge's ends, a rim) are cleared; a surface beyond a free gap (the far wall's outer side, which
-    faces the sponge high above it) is not, so the press starts near its point, as a robot's would.
+    The start is the first collision-free slot above the contact point (see ``free_start``), found
+    among the dish's surface samples moved into the press frame.
     """
-    points = scene.surface_points @ rotation.T + translation
-    half = np.asarray(scene.sponge.size[:2]) / 2 + 0.001
+    return free_start(scene.surface_points @ rotation.T + translation, scene.sponge.size, spec)
+
+
+def free_start(points: np.ndarray, sponge_size, spec: PressSpec = PressSpec()) -> float | None:
+    """First collision-free height for the sponge's bottom face above the origin, or None.
+
+    ``points`` are surface points in the press frame (contact point at the origin, its normal along
+    +Z). Climbing from the contact point, the sponge's box (footprint x thickness + clearance) is
+    raised above every surface point inside it until none is left. Surfaces that rise under the
+    footprint (a bowl's wall at the sponge's ends, a rim) are cleared; a surface beyond a free gap
+    (the far wall's outer side, which faces the sponge high above it) is not, so the press starts
+    near its point, as a robot's would. Works on a camera cloud as well as on mesh samples, which
+    makes it the planner's cheap feasibility test.
+    """
+    half = np.asarray(sponge_size[:2]) / 2 + 0.001
     heights = points[np.all(np.abs(points[:, :2]) <= half, axis=1), 2]
-    box = spec.clearance + scene.sponge.size[2]
+    box = spec.clearance + sponge_size[2]
     height = 0.0
     while height <= spec.start_reach:
         inside = heights[(heights > height) & (heights < height + box)]

@@ -1,0 +1,1 @@
+"""Coverage planning: candidate presses, their predicted coverage, a set cover and a tour."""

@@ -1,0 +1,161 @@
+"""The coverage planner: candidates -> predicted coverage matrix -> set cover -> tour -> waypoints."""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+
+import numpy as np
+
+from sponge.exceptions import InputError
+from sponge.model.base import ContactModel
+from sponge.perception.camera import PointCloud
+from sponge.plan.candidates import DEFAULT_YAWS_DEG, Candidates, candidates_at, fits, make_candidates
+from sponge.plan.cover import Cover, check_reachable, greedy_cover, ilp_cover, random_covers
+from sponge.plan.tour import path_length, routing_tour, two_opt
+from sponge.sim.press import PressSpec
+from sponge.sim.sponge_body import SpongeSpec
+
+PLANNERS = ("paper", "greedy", "ilp")
+MIN_CLOUD_POINTS = 64
+
+
+@dataclasses.dataclass(frozen=True)
+class PlanSettings:
+    """How a plan is made.
+
+    Attributes:
+        planner: "paper" (random covers + 2-opt), "greedy" or "ilp" (set cover + routing).
+        target: Fraction of the cloud's points the plan must cover; None: every point a candidate reaches.
+        centres: Farthest-point-sampled candidate points (each with every yaw in ``yaws_deg``).
+        yaws_deg: Candidate yaws (degrees); the sponge is symmetric under a half turn.
+        n_sets: Random covers tried by the paper planner.
+        time_limit: Seconds for the integer program (the best cover found is kept).
+        seed: Seeds the candidate sampling and the paper planner.
+    """
+
+    planner: str = "ilp"
+    target: float | None = 1.0
+    centres: int = 128
+    yaws_deg: tuple = DEFAULT_YAWS_DEG
+    n_sets: int = 50
+    time_limit: float = 1.0
+    seed: int = 0
+
+    def __post_init__(self):
+        if self.planner not in PLANNERS:
+            raise InputError(f"unknown planner {self.planner!r}; use one of {', '.join(PLANNERS)}")
+        if self.centres < 1:
+            raise InputError(f"--centres must be at least 1, got {self.centres}")
+
+    def to_dict(self) -> dict:
+        return {**dataclasses.asdict(self), "yaws_deg": list(self.yaws_deg)}
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Plan:
+    """An ordered list of presses on a cloud and what the model predicts they cover.
+
+    Attributes:
+        indices, yaws: (W,) cloud indices and yaws (radians) of the presses, in visiting order.
+        maps: (W, N) bool predicted contact maps of the presses, in the same order.
+        counts: (N,) int how many presses are predicted to touch each point.
+        lower_bound: No plan from these candidates covers the target with fewer presses (or None).
+        candidates: How many candidate presses were scored.
+        unreachable: Cloud indices no candidate is predicted to cover.
+        path_length: Open path between the press points, from ``start`` when given (m).
+        timings: Seconds spent per stage ("candidates", "predict", "cover", "tour", "total").
+    """
+
+    indices: np.ndarray
+    yaws: np.ndarray
+    maps: np.ndarray
+    counts: np.ndarray
+    lower_bound: int | None
+    candidates: int
+    unreachable: np.ndarray
+    path_length: float
+    timings: dict
+    settings: PlanSettings
+
+    @property
+    def coverage(self) -> float:
+        return float((self.counts > 0).mean())
+
+    def __len__(self) -> int:
+        return len(self.indices)
+
+
+def check_cloud(cloud: PointCloud) -> None:
+    """Refuse clouds a plan cannot be made on."""
+    points, normals = np.asarray(cloud.points), np.asarray(cloud.normals)
+    if len(points) < MIN_CLOUD_POINTS:
+        raise InputError(f"the cloud has {len(points)} points; a plan needs at least {MIN_CLOUD_POINTS} "
+                         "(use a denser scan or a larger --points)")
+    if not (np.all(np.isfinite(points)) and np.all(np.isfinite(normals))):
+        raise InputError("the cloud has NaN or infinite coordinates or normals; remove those points first")
+    spacing = np.sqrt(cloud.point_area)
+    if not np.isfinite(spacing) or spacing > 0.02:
+        raise InputError(f"the cloud is too sparse ({spacing * 100:.1f} cm between points; at most 2 cm) "
+                         "for the sponge's contact to be resolved: use more points")
+
+
+def plan_coverage(cloud: PointCloud, model: ContactModel, settings: PlanSettings = PlanSettings(),
+                  start=None, sponge: SpongeSpec = SpongeSpec(), spec: PressSpec = PressSpec()) -> Plan:
+    """Plan presses that cover ``settings.target`` of ``cloud`` with as few presses as possible."""
+    check_cloud(cloud)
+    began = time.perf_counter()
+    timings = {}
+    if settings.planner == "paper":
+        def predict(indices, yaws):
+            return model.predict_maps(cloud, indices, yaws)
+
+        presses, _ = random_covers(predict, lambda i, y: fits(cloud, i, y, sponge, spec), len(cloud),
+                                   settings.target, settings.n_sets, settings.seed)
+        timings["cover"] = time.perf_counter() - began
+        indices = np.array([p[0] for p in presses], dtype=int)
+        yaws = np.array([p[1] for p in presses], dtype=float)
+        maps = model.predict_maps(cloud, indices, yaws)
+        lower_bound, scored, unreachable = None, settings.n_sets * len(presses), np.zeros(0, dtype=int)
+        tic = time.perf_counter()
+        order = two_opt(cloud.points[indices], start)
+    else:
+        candidates = make_candidates(cloud, settings.centres, settings.yaws_deg, sponge, spec, settings.seed)
+        timings["candidates"] = time.perf_counter() - began
+        tic = time.perf_counter()
+        matrix = model.predict_maps(cloud, candidates.indices, candidates.yaws)
+        candidates, matrix = _fill_gaps(cloud, model, candidates, matrix, settings, sponge, spec)
+        timings["predict"] = time.perf_counter() - tic
+        unreachable = np.flatnonzero(~matrix.any(axis=0))
+        check_reachable(matrix, settings.target)
+        cover: Cover = (ilp_cover(matrix, settings.target, settings.time_limit) if settings.planner == "ilp"
+                        else greedy_cover(matrix, settings.target))
+        timings["cover"] = cover.solve_time
+        indices, yaws, maps = candidates.indices[cover.rows], candidates.yaws[cover.rows], matrix[cover.rows]
+        lower_bound, scored = cover.lower_bound, len(candidates)
+        tic = time.perf_counter()
+        order = routing_tour(cloud.points[indices], start)
+    timings["tour"] = time.perf_counter() - tic
+    timings["total"] = time.perf_counter() - began
+    indices, yaws, maps = indices[order], yaws[order], maps[order]
+    return Plan(indices=indices, yaws=yaws, maps=maps, counts=maps.sum(axis=0).astype(int),
+                lower_bound=lower_bound, candidates=int(scored), unreachable=unreachable,
+                path_length=path_length(cloud.points, indices, start),
+                timings={k: round(v, 4) for k, v in timings.items()}, settings=settings)
+
+
+def _fill_gaps(cloud, model, candidates: Candidates, matrix, settings, sponge, spec):
+    """Add candidates centred on the points no candidate covers (once), so few points stay unreachable."""
+    gaps = np.flatnonzero(~matrix.any(axis=0))
+    if len(gaps) == 0:
+        return candidates, matrix
+    # One new centre per cluster of gaps: farthest-point picks among the gap points, 1 cm apart.
+    centres, left = [], gaps.copy()
+    while len(left):
+        centres.append(left[0])
+        left = left[np.linalg.norm(cloud.points[left] - cloud.points[left[0]], axis=1) > 0.01]
+    extra = candidates_at(cloud, centres, settings.yaws_deg, sponge, spec)
+    if len(extra) == 0:
+        return candidates, matrix
+    return candidates.extended(extra.indices, extra.yaws), np.vstack(
+        [matrix, model.predict_maps(cloud, extra.indices, extra.yaws)])

@@ -1,0 +1,209 @@
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from sponge.cli import main
+from sponge.exceptions import InputError
+from sponge.geometry.dishes import dish_from_source, make_dish, place_dish
+from sponge.model.rigid import RigidFootprint
+from sponge.perception.camera import capture
+from sponge.perception.cloud_io import cloud_from_points
+from sponge.plan.candidates import fits
+from sponge.plan.cover import greedy_cover, ilp_cover, random_covers
+from sponge.plan.plan_file import cloud_from_record, plan_record, read_plan, write_json
+from sponge.plan.planner import PlanSettings, plan_coverage
+from sponge.plan.tour import path_length, routing_tour, two_opt
+from sponge.sim.frames import tool_rotation
+from sponge.sim.press import PressSpec, start_height
+from sponge.sim.scene import PressScene
+from sponge.sim.sponge_body import SpongeSpec
+
+
+def _matrix(sets, n):
+    m = np.zeros((len(sets), n), dtype=bool)
+    for row, members in enumerate(sets):
+        m[row, list(members)] = True
+    return m
+
+
+# Greedy takes the 8-point set across both rows first and then needs two more; the optimum is the rows.
+GREEDY_TRAP = _matrix([range(0, 7), range(7, 14), [0, 1, 2, 3, 7, 8, 9, 10], [4, 5, 11, 12], [6, 13]], 14)
+
+
+def test_ilp_beats_greedy_on_a_known_instance_and_bounds_it():
+    greedy = greedy_cover(GREEDY_TRAP)
+    ilp = ilp_cover(GREEDY_TRAP)
+    assert greedy.covered.all() and ilp.covered.all()
+    assert len(ilp.rows) == 2 and sorted(ilp.rows) == [0, 1]
+    assert len(greedy.rows) == 3
+    assert ilp.lower_bound == 2 and ilp.optimal
+
+
+def test_partial_target_and_unreachable_target():
+    sets = _matrix([range(0, 10), range(10, 19)], 20)  # point 19 is in no set
+    with pytest.raises(InputError, match="best reachable is 0.9500"):
+        greedy_cover(sets, 1.0)
+    assert len(ilp_cover(sets, 0.5).rows) == 1
+    cover = ilp_cover(sets, None)  # every reachable point
+    assert cover.covered.sum() == 19 and len(cover.rows) == 2
+
+
+def test_two_opt_and_routing_find_the_straight_line():
+    rng = np.random.default_rng(0)
+    line = np.c_[np.linspace(0, 1, 12), np.zeros(12), np.zeros(12)]
+    shuffled = line[rng.permutation(12)]
+    for order in (two_opt(shuffled), routing_tour(shuffled)):
+        assert sorted(order) == list(range(12))
+        assert path_length(shuffled, order) == pytest.approx(1.0)
+    start = np.array([1.2, 0, 0])  # begin at the far end
+    order = routing_tour(shuffled, start)
+    assert shuffled[order[0], 0] == pytest.approx(1.0)
+    assert path_length(shuffled, order, start) == pytest.approx(1.2)
+
+
+@pytest.fixture(scope="module")
+def plate_cloud():
+    return capture(make_dish("plate"), 1024)
+
+
+def test_cloud_fit_test_agrees_with_the_physics_start_test():
+    dish = make_dish("square")
+    cloud = capture(dish, 2048)
+    scene = PressScene(dish, SpongeSpec())
+    rng = np.random.default_rng(3)
+    agree, blocked = 0, 0
+    for index, yaw in zip(rng.integers(0, len(cloud), 60), rng.uniform(-np.pi / 2, np.pi / 2, 60)):
+        rotation = tool_rotation(cloud.normals[index], yaw).T
+        physics = start_height(scene, rotation, -rotation @ cloud.points[index], PressSpec()) is not None
+        agree += physics == fits(cloud, index, yaw)
+        blocked += not physics
+    assert blocked >= 5  # the square dish's steep walls block some presses
+    assert agree >= 54
+
+
+def test_plans_cover_the_target_and_ilp_needs_no_more_presses_than_greedy(plate_cloud):
+    model = RigidFootprint()
+    plans = {p: plan_coverage(plate_cloud, model, PlanSettings(planner=p, centres=64, target=0.97, n_sets=8))
+             for p in ("greedy", "ilp", "paper")}
+    for plan in plans.values():
+        assert plan.coverage >= 0.97
+        # The stored maps are the model's maps of the chosen presses, in visiting order.
+        assert np.array_equal(plan.maps, model.predict_maps(plate_cloud, plan.indices, plan.yaws))
+        assert np.array_equal(plan.counts, plan.maps.sum(axis=0))
+        assert plan.path_length == pytest.approx(path_length(plate_cloud.points, plan.indices))
+    assert len(plans["ilp"]) <= len(plans["greedy"])
+    assert plans["ilp"].lower_bound <= len(plans["ilp"])
+
+
+def test_paper_planner_keeps_its_smallest_random_cover():
+    # Point k of a line is covered by presses at k-1, k, k+1: every cover needs at least n/3 presses.
+    n = 30
+
+    def predict(indices, yaws):
+        maps = np.zeros((len(indices), n), dtype=bool)
+        for row, i in enumerate(indices):
+            maps[row, max(0, i - 1): i + 2] = True
+        return maps
+
+    presses, covered = random_covers(predict, lambda i, y: True, n, 1.0, n_sets=20, seed=1)
+    one, _ = random_covers(predict, lambda i, y: True, n, 1.0, n_sets=1, seed=1)
+    assert covered.all()
+    assert n // 3 <= len(presses) <= len(one)
+
+
+def test_plan_file_round_trip(tmp_path, plate_cloud):
+    plan = plan_coverage(plate_cloud, RigidFootprint(), PlanSettings(planner="greedy", centres=32, target=0.9))
+    record = plan_record(plan, plate_cloud, dish={"name": "plate", "source": {"family": "plate"}},
+                         model={"name": "rigid", "path": "rigid"}, sponge={}, press=PressSpec().to_dict(),
+                         approach_offset=0.04)
+    write_json(tmp_path / "plan.json", record)
+    back = read_plan(tmp_path / "plan.json")
+    cloud = cloud_from_record(back)
+    assert np.allclose(cloud.points, plate_cloud.points, atol=1e-6)
+    assert back["summary"]["waypoints"] == len(plan) == len(back["waypoints"])
+    for wp, index, yaw in zip(back["waypoints"], plan.indices, plan.yaws):
+        rotation = Rotation.from_quat(wp["tool_quaternion"]).as_matrix()
+        assert np.allclose(rotation, tool_rotation(plate_cloud.normals[index], yaw), atol=1e-6)
+        assert np.allclose(wp["approach_position"], np.add(wp["position"], 0.04 * np.asarray(wp["normal"])), atol=2e-6)
+        assert wp["press_force_n"] == 5.0
+
+
+def test_placed_dish_is_rebuilt_from_its_source():
+    placed = place_dish(make_dish("pan"), 30.0, [0.1, -0.2, 0.05])
+    rebuilt = dish_from_source(json.loads(json.dumps(placed.source)))
+    assert np.allclose(rebuilt.mesh.vertices, placed.mesh.vertices)
+    assert np.allclose(placed.mesh.centroid - make_dish("pan").mesh.centroid,
+                       placed.mesh.centroid - make_dish("pan").mesh.centroid)
+    assert len(rebuilt.convex_parts) == len(placed.convex_parts)
+
+
+def test_cloud_from_points_estimates_area_per_point(plate_cloud):
+    again = cloud_from_points(plate_cloud.points)
+    assert again.point_area == pytest.approx(plate_cloud.point_area, rel=0.25)
+    assert np.all(np.sum(again.normals * plate_cloud.normals, axis=1) > 0.9)
+
+
+def run(*args):
+    return subprocess.run([sys.executable, "-m", "sponge.cli", *args], capture_output=True, text=True, timeout=300)
+
+
+def test_plan_cli_writes_plan_picture_and_view(tmp_path):
+    out = tmp_path / "plan"
+    done = run("plan", "--dish", "plate", "--model", "rigid", "--planner", "ilp", "--target", "0.98",
+               "--centres", "48", "--points", "1024", "--start", "0,0,0.2", "--out", str(out), "--json")
+    assert done.returncode == 0, done.stderr
+    summary = json.loads(done.stdout)
+    for key in ("waypoints", "predicted_coverage", "path_length_m", "lower_bound", "plan_time_s"):
+        assert key in summary
+    assert summary["predicted_coverage"] >= 0.98
+    assert summary["lower_bound"] <= summary["waypoints"]
+    record = read_plan(out / "plan.json")
+    assert record["dish"]["source"]["family"] == "plate" and record["start"] == [0, 0, 0.2]
+    assert (out / "plan.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    html = (out / "plan.html").read_text()
+    assert "plotly" in html and len(html) > 1_000_000  # carries its own script: works offline
+
+
+@pytest.mark.parametrize(
+    "args,needle",
+    [
+        (["--dish", "bowl", "--planner", "magic"], "unknown --planner"),
+        (["--dish", "bowl", "--target", "1.5"], "--target"),
+        (["--dish", "bowl", "--model", "nowhere"], "not a model folder"),
+        (["--dish", "bowl", "--cloud", "x.npy"], "exactly one"),
+        (["--cloud", "missing.npy"], "does not exist"),
+    ],
+)
+def test_plan_bad_input_is_one_line_and_exit_2(capsys, tmp_path, args, needle):
+    code = main(["plan", *args, "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err
+    assert code == 2 and needle in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "o").exists()
+
+
+def test_plan_refuses_bad_clouds(capsys, tmp_path):
+    rng = np.random.default_rng(0)
+    cases = {
+        "empty.npy": np.zeros((0, 3)),
+        "nan.npy": np.r_[rng.uniform(-0.1, 0.1, (500, 3)), [[np.nan, 0, 0]]],
+        "sparse.npy": np.c_[rng.uniform(-0.4, 0.4, (100, 2)), np.zeros(100)],
+        "shape.npy": np.zeros((100, 4)),
+    }
+    for name, array in cases.items():
+        np.save(tmp_path / name, array)
+        code = main(["plan", "--cloud", str(tmp_path / name), "--out", str(tmp_path / "o"), "--model", "rigid"])
+        err = capsys.readouterr().err
+        assert code == 2 and len(err.strip().splitlines()) == 1, (name, err)
+    assert not (tmp_path / "o").exists()
+
+
+def test_unreachable_target_names_the_best_reachable(capsys, tmp_path):
+    # The soft sponge bridges the plate's crease between floor and rim: no press touches some of it.
+    code = main(["plan", "--dish", "plate", "--centres", "48", "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err
+    assert code == 2 and "best reachable" in err and "--target max" in err
+    assert not (tmp_path / "o").exists()
