@@ -6,6 +6,7 @@ import argparse
 import json
 import math
 import sys
+from pathlib import Path
 
 from sponge.exceptions import SpongeError
 
@@ -230,7 +231,8 @@ def cmd_plan(args) -> int:
     yaws = tuple(_floats(args.yaws, len(args.yaws.split(",")), "--yaws"))
     settings = PlanSettings(planner=args.planner, target=_target(args.target), centres=args.centres,
                             yaws_deg=yaws, seed=args.seed,
-                            time_limit=_positive(args.time_limit, "--time-limit", "seconds"))
+                            time_limit=_positive(args.time_limit, "--time-limit", "seconds"),
+                            confidence=args.confidence)
     sponge = SpongeSpec()
     press = PressSpec(force=_positive(args.force, "--force", "newtons"))
     start = _floats(args.start, 3, "--start") if args.start else None
@@ -274,6 +276,69 @@ def cmd_plan(args) -> int:
           f"path {summary['path_length_m']:.3f} m, {summary['candidates']} candidates scored, "
           f"{summary['unreachable_points']} points no candidate reaches, {summary['plan_time_s']:.2f} s")
     print(f"wrote {out / 'plan.json'}, {out / 'plan.png'}, {out / 'plan.html'}")
+    return 0
+
+
+def cmd_execute(args) -> int:
+    import numpy as np
+
+    from sponge.check.execute import execute_record
+    from sponge.plan.plan_file import cloud_from_record, read_plan
+
+    record = read_plan(args.plan)
+    if args.slide:
+        raise SpongeError("--slide (en-route contact) is not available yet; execute without it")
+    result = execute_record(record)
+    summary = result.summary()
+    summary["predicted_coverage"] = record["summary"]["predicted_coverage"]
+    if args.png:
+        from sponge.sim.sponge_body import SpongeSpec
+        from sponge.viz.plan_png import save_plan_png
+
+        cloud = cloud_from_record(record)
+        indices = [w["cloud_index"] for w in record["waypoints"]]
+        yaws = [np.radians(w["yaw_deg"]) for w in record["waypoints"]]
+        title = (f"{record['dish']['name']}: executed {summary['waypoints']} presses, measured coverage "
+                 f"{summary['coverage']:.1%} (predicted {summary['predicted_coverage']:.1%}), "
+                 f"{summary['failed_presses']} failed")
+        save_plan_png(args.png, cloud, indices, yaws, result.contact.sum(axis=0),
+                      SpongeSpec.from_dict(record["sponge"]).size, title, record.get("start"), counted="measured")
+    if args.json:
+        print(json.dumps(summary))
+        return 0
+    print(f"{record['dish']['name']}: measured coverage {summary['coverage']:.2%} (predicted "
+          f"{summary['predicted_coverage']:.2%}) with {summary['waypoints']} presses, {summary['failed_presses']} "
+          f"failed, path {summary['path_length_m']:.3f} m, {summary['wall_time_s']:.1f} s")
+    for w in summary["per_waypoint"]:
+        state = "ok" if w["converged"] else f"FAILED: {w['failure']}"
+        print(f"  {w['order'] + 1:3d}: {w['contact_points']:4d} points touched, {w['new_points']:4d} new  {state}")
+    return 0
+
+
+QUICK_BENCHMARK = dict(dishes=("plate",), placements=1, planners=("paper", "ilp"), models=("local", "rigid"),
+                       target=0.9, centres=32, points=1024, n_sets=4)
+
+
+def cmd_benchmark(args) -> int:
+    from sponge.check.benchmark import BenchmarkSpec, run_benchmark, save_outputs
+
+    def names(text):
+        return tuple(s.strip() for s in text.split(",") if s.strip())
+
+    if args.quick:
+        spec = BenchmarkSpec(**QUICK_BENCHMARK, seed=args.seed)
+    else:
+        spec = BenchmarkSpec(dishes=names(args.dishes), up_axis=args.up_axis, placements=args.placements,
+                             planners=names(args.planners), models=names(args.models), target=_target(args.target),
+                             centres=args.centres, seed=args.seed, paper_model=args.paper_model,
+                             confidence=args.confidence)
+    rows = run_benchmark(spec, args.out, log=(lambda text: None) if args.json else print)
+    outputs = save_outputs(rows, args.out)
+    if args.json:
+        print(json.dumps({"rows": rows, "table": outputs["table"], "out": args.out}))
+        return 0
+    print((Path(args.out) / "table.md").read_text())
+    print(f"wrote {args.out}/results.json, table.md, summary.json, coverage_vs_waypoints.png")
     return 0
 
 
@@ -343,6 +408,8 @@ def build_parser() -> argparse.ArgumentParser:
     pl.add_argument("--planner", default="ilp", help="ilp (default), greedy, or paper")
     pl.add_argument("--target", default="1.0", help="fraction of points to cover (default 1.0), or max")
     pl.add_argument("--centres", type=int, default=128, help="candidate press points (default 128)")
+    pl.add_argument("--confidence", type=float, help="probability at which a point counts as covered "
+                    "(default: the model's threshold; higher = more presses, fewer missed points)")
     pl.add_argument("--yaws", default="-45,0,45,90", help="candidate yaws in degrees (default -45,0,45,90)")
     pl.add_argument("--start", help="X,Y,Z: the tool's start position (m), where the tour begins")
     pl.add_argument("--time-limit", type=float, default=1.0, help="seconds for the integer program (default 1)")
@@ -352,6 +419,29 @@ def build_parser() -> argparse.ArgumentParser:
     pl.add_argument("--out", required=True, help="folder for plan.json, plan.png and plan.html")
     pl.add_argument("--json", action="store_true", help="print a one-object JSON summary")
     pl.set_defaults(func=cmd_plan)
+
+    x = sub.add_parser("execute", help="execute a plan in the physics and measure the coverage it gets")
+    x.add_argument("--plan", required=True, help="plan.json written by 'sponge plan'")
+    x.add_argument("--slide", action="store_true", help="stay pressed and slide between waypoints")
+    x.add_argument("--json", action="store_true", help="print one JSON object")
+    x.add_argument("--png", help="write a picture of the measured coverage here")
+    x.set_defaults(func=cmd_execute)
+
+    b = sub.add_parser("benchmark", help="the paper's protocol: random placements, plan, execute, coverage")
+    b.add_argument("--dishes", default="bowl,plate,pan,square", help="built-in names and/or mesh files, comma-separated")
+    b.add_argument("--up-axis", default="z", choices=["x", "y", "z"], help="up axis of mesh files")
+    b.add_argument("--placements", type=int, default=20, help="random placements per dish (default 20)")
+    b.add_argument("--planners", default="paper,greedy,ilp")
+    b.add_argument("--models", default="local,rigid", help="from local, paper, rigid, oracle (default local,rigid)")
+    b.add_argument("--paper-model", help="trained paper model folder, for --models paper")
+    b.add_argument("--target", default="0.98", help="planning coverage target (default 0.98), or max")
+    b.add_argument("--centres", type=int, default=128, help="candidate points per plan (default 128)")
+    b.add_argument("--confidence", type=float, help="probability at which a point counts as covered (learned models)")
+    b.add_argument("--seed", type=int, default=0)
+    b.add_argument("--quick", action="store_true", help="a small version (one plate placement) for tests")
+    b.add_argument("--out", required=True, help="folder for results.json, table.md and the plot (resumes)")
+    b.add_argument("--json", action="store_true", help="print one JSON object")
+    b.set_defaults(func=cmd_benchmark)
 
     d = sub.add_parser("dataset", help="inspect a contact dataset")
     dsub = d.add_subparsers(dest="dataset_command", required=True, parser_class=_Parser)

@@ -32,6 +32,11 @@ class PlanSettings:
         n_sets: Random covers tried by the paper planner.
         time_limit: Seconds for the integer program (the best cover found is kept).
         seed: Seeds the candidate sampling and the paper planner.
+        fill_gaps: Add candidates centred on the points no candidate covers (one more round of
+            predictions; off for the oracle, whose every prediction is a simulated press).
+        confidence: A point counts as covered by a press when the model's probability reaches this
+            (None: the model's own threshold). Higher is more conservative: more presses, fewer
+            points lost to the model's false positives when the plan is executed.
     """
 
     planner: str = "ilp"
@@ -41,8 +46,12 @@ class PlanSettings:
     n_sets: int = 50
     time_limit: float = 1.0
     seed: int = 0
+    confidence: float | None = None
+    fill_gaps: bool = True
 
     def __post_init__(self):
+        if self.confidence is not None and not 0 < self.confidence < 1:
+            raise InputError(f"--confidence must be a probability in (0, 1), got {self.confidence}")
         if self.planner not in PLANNERS:
             raise InputError(f"unknown planner {self.planner!r}; use one of {', '.join(PLANNERS)}")
         if self.centres < 1:
@@ -106,16 +115,18 @@ def plan_coverage(cloud: PointCloud, model: ContactModel, settings: PlanSettings
     check_cloud(cloud)
     began = time.perf_counter()
     timings = {}
-    if settings.planner == "paper":
-        def predict(indices, yaws):
-            return model.predict_maps(cloud, indices, yaws)
+    threshold = model.threshold if settings.confidence is None else settings.confidence
 
+    def predict(indices, yaws):
+        return model.predict(cloud, np.asarray(indices), np.asarray(yaws, dtype=float)) >= threshold
+
+    if settings.planner == "paper":
         presses, _ = random_covers(predict, lambda i, y: fits(cloud, i, y, sponge, spec), len(cloud),
                                    settings.target, settings.n_sets, settings.seed)
         timings["cover"] = time.perf_counter() - began
         indices = np.array([p[0] for p in presses], dtype=int)
         yaws = np.array([p[1] for p in presses], dtype=float)
-        maps = model.predict_maps(cloud, indices, yaws)
+        maps = predict(indices, yaws)
         lower_bound, scored, unreachable = None, settings.n_sets * len(presses), np.zeros(0, dtype=int)
         tic = time.perf_counter()
         order = two_opt(cloud.points[indices], start)
@@ -123,8 +134,9 @@ def plan_coverage(cloud: PointCloud, model: ContactModel, settings: PlanSettings
         candidates = make_candidates(cloud, settings.centres, settings.yaws_deg, sponge, spec, settings.seed)
         timings["candidates"] = time.perf_counter() - began
         tic = time.perf_counter()
-        matrix = model.predict_maps(cloud, candidates.indices, candidates.yaws)
-        candidates, matrix = _fill_gaps(cloud, model, candidates, matrix, settings, sponge, spec)
+        matrix = predict(candidates.indices, candidates.yaws)
+        if settings.fill_gaps:
+            candidates, matrix = _fill_gaps(cloud, predict, candidates, matrix, settings, sponge, spec)
         timings["predict"] = time.perf_counter() - tic
         unreachable = np.flatnonzero(~matrix.any(axis=0))
         check_reachable(matrix, settings.target)
@@ -144,7 +156,7 @@ def plan_coverage(cloud: PointCloud, model: ContactModel, settings: PlanSettings
                 timings={k: round(v, 4) for k, v in timings.items()}, settings=settings)
 
 
-def _fill_gaps(cloud, model, candidates: Candidates, matrix, settings, sponge, spec):
+def _fill_gaps(cloud, predict, candidates: Candidates, matrix, settings, sponge, spec):
     """Add candidates centred on the points no candidate covers (once), so few points stay unreachable."""
     gaps = np.flatnonzero(~matrix.any(axis=0))
     if len(gaps) == 0:
@@ -158,4 +170,4 @@ def _fill_gaps(cloud, model, candidates: Candidates, matrix, settings, sponge, s
     if len(extra) == 0:
         return candidates, matrix
     return candidates.extended(extra.indices, extra.yaws), np.vstack(
-        [matrix, model.predict_maps(cloud, extra.indices, extra.yaws)])
+        [matrix, predict(extra.indices, extra.yaws)])

@@ -45,10 +45,12 @@ def save_plan_html(path: str | Path, cloud: PointCloud, indices, yaws, counts, s
     if rects:
         r = np.vstack(rects)
         traces.append(go.Scatter3d(x=r[:, 0], y=r[:, 1], z=r[:, 2], mode="lines", name="sponge footprints",
-                                   line=dict(color="#888888", width=2)))
+                                   line=dict(color="#888888", width=2),
+                                   visible="legendonly"))
     fig = go.Figure(traces)
     fig.update_layout(title=title, scene=dict(aspectmode="data", xaxis_title="x (cm)", yaxis_title="y (cm)",
-                                              zaxis_title="z (cm)"), margin=dict(l=0, r=0, t=40, b=0))
+                                              zaxis_title="z (cm)"), margin=dict(l=0, r=0, t=40, b=0),
+                      legend=dict(x=0.01, y=0.01, xanchor="left", yanchor="bottom"))
     tmp = path.with_name(f".{path.stem}.tmp.html")
     fig.write_html(tmp, include_plotlyjs=True, full_html=True)
     os.replace(tmp, path)

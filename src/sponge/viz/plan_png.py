@@ -20,7 +20,7 @@ def _footprint(point, normal, yaw, size) -> np.ndarray:
 
 
 def save_plan_png(path: str | Path, cloud: PointCloud, indices, yaws, counts, sponge_size, title: str = "",
-                  start=None) -> None:
+                  start=None, counted: str = "predicted") -> None:
     """Top view and perspective view of the plan (written to a temporary file, then renamed)."""
     import matplotlib
 
@@ -54,7 +54,7 @@ def save_plan_png(path: str | Path, cloud: PointCloud, indices, yaws, counts, sp
     top.set_aspect("equal")
     top.set_xlabel("x (cm)")
     top.set_ylabel("y (cm)")
-    top.set_title("from above: predicted presses per point, sponge footprints, tour")
+    top.set_title(f"from above: {counted} presses per point, sponge footprints, tour")
     top.legend(loc="upper right", fontsize=8)
     fig.colorbar(sc, ax=top, shrink=0.7, label="presses covering the point", ticks=range(1, top_count + 1))
 

@@ -1,0 +1,82 @@
+"""Planners side by side: waypoints, lower bound, path length and plan time per dish.
+
+Usage: python benchmarks/plan.py [--dishes bowl,plate,pan,square] [--ycb] [--target 0.98]
+                                 [--model default] [--repeats 1]
+
+Every planner gets the same model and cloud (2048 points) and the ILP/greedy planners the same
+candidates. Plan time includes inference. Ratios (ilp / paper, greedy / paper) are what to compare on
+a noisy machine; times are medians over --repeats.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+from pathlib import Path
+
+from sponge.geometry.dishes import make_dish
+from sponge.geometry.mesh_io import load_dish
+from sponge.model.nets import load_model
+from sponge.perception.camera import capture
+from sponge.plan.planner import PlanSettings, plan_coverage
+
+SHARED = Path(os.environ.get("SPONGE_OBJECTS", Path(__file__).resolve().parents[2] / "shared" / "objects"))
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--dishes", default="bowl,plate,pan,square")
+    parser.add_argument("--ycb", action="store_true", help="also the YCB bowl and plate from ../shared/objects")
+    parser.add_argument("--target", default="0.98", help="coverage target, or max")
+    parser.add_argument("--model", default="default")
+    parser.add_argument("--repeats", type=int, default=1)
+    parser.add_argument("--json", help="also write the rows here")
+    args = parser.parse_args()
+    target = None if args.target == "max" else float(args.target)
+    model = load_model(args.model)
+    dishes = [make_dish(name) for name in args.dishes.split(",") if name]
+    if args.ycb:
+        dishes += [load_dish(SHARED / f"{n}_ycb.obj", up_axis="y") for n in ("bowl", "plate")]
+    rows = []
+    print(f"target {args.target}, model {args.model}")
+    print(f"{'dish':10s} {'planner':7s} {'waypoints':>9s} {'bound':>5s} {'covered':>8s} {'path m':>7s} {'time s':>7s}")
+    for dish in dishes:
+        cloud = capture(dish, 2048)
+        results = {}
+        for planner in ("paper", "greedy", "ilp"):
+            plans = [plan_coverage(cloud, model, PlanSettings(planner=planner, target=target)) for _ in range(args.repeats)]
+            plan = plans[0]
+            time_s = statistics.median(p.timings["total"] for p in plans)
+            results[planner] = dict(dish=dish.name, planner=planner, waypoints=len(plan), lower_bound=plan.lower_bound,
+                                    predicted_coverage=round(plan.coverage, 4), path_length_m=round(plan.path_length, 3),
+                                    plan_time_s=round(time_s, 2), candidates=plan.candidates)
+            r = results[planner]
+            print(f"{r['dish']:10s} {planner:7s} {r['waypoints']:9d} {str(r['lower_bound'] or '-'):>5s} "
+                  f"{r['predicted_coverage']:8.4f} {r['path_length_m']:7.3f} {r['plan_time_s']:7.2f}", flush=True)
+        paper = results["paper"]
+        for planner in ("greedy", "ilp"):
+            r = results[planner]
+            r["waypoints_vs_paper"] = round(r["waypoints"] / paper["waypoints"], 3)
+            r["path_vs_paper"] = round(r["path_length_m"] / paper["path_length_m"], 3)
+            r["speedup_vs_paper"] = round(paper["plan_time_s"] / r["plan_time_s"], 2)
+            if planner == "ilp" and r["lower_bound"]:
+                r["gap_to_bound"] = round(r["waypoints"] / r["lower_bound"] - 1, 3)
+            print(f"  {planner}/paper: waypoints {r['waypoints_vs_paper']:.2f}x, path {r['path_vs_paper']:.2f}x, "
+                  f"{r['speedup_vs_paper']:.1f}x faster" +
+                  (f", {r['gap_to_bound']:.1%} above the lower bound" if "gap_to_bound" in r else ""))
+        rows += results.values()
+    for planner in ("greedy", "ilp"):
+        mine = [r for r in rows if r["planner"] == planner]
+        print(f"median over dishes, {planner}/paper: waypoints "
+              f"{statistics.median(r['waypoints_vs_paper'] for r in mine):.2f}x, path "
+              f"{statistics.median(r['path_vs_paper'] for r in mine):.2f}x, "
+              f"{statistics.median(r['speedup_vs_paper'] for r in mine):.1f}x faster, plan time "
+              f"{statistics.median(r['plan_time_s'] for r in mine):.2f} s")
+    if args.json:
+        Path(args.json).write_text(json.dumps(rows, indent=1))
+
+
+if __name__ == "__main__":
+    main()

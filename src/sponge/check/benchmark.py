@@ -1,0 +1,220 @@
+"""The paper's evaluation protocol: random placements of each dish, plan, execute, average coverage.
+
+For every dish and placement (a turn about the vertical and a shift on the table) the dish is
+captured, planned with every (model, planner) pair, and each plan is executed in the physics. Rows
+are saved after every execution, so an interrupted benchmark resumes where it stopped.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import statistics
+import time
+from pathlib import Path
+
+import numpy as np
+
+from sponge.check.execute import execute
+from sponge.exceptions import InputError
+from sponge.geometry.dishes import Dish, place_dish
+from sponge.geometry.mesh_io import resolve_dish
+from sponge.perception.camera import capture
+from sponge.plan.plan_file import write_json
+from sponge.plan.planner import PLANNERS, PlanSettings, plan_coverage
+
+MODELS = ("local", "paper", "rigid", "oracle")
+
+
+@dataclasses.dataclass(frozen=True)
+class BenchmarkSpec:
+    """What to run.
+
+    Attributes:
+        dishes: Built-in names and/or mesh paths.
+        placements: Random placements per dish.
+        planners, models: Every pair is planned and executed ("paper" planner with the "oracle" model is
+            skipped: its thousands of serial presses are what the oracle cannot afford).
+        target: Planning coverage target (None: every point a candidate reaches). Where no candidate
+            set reaches it, the plan covers every reachable point instead (recorded as ``target_used``).
+        confidence: Probability at which a predicted point counts as covered (None: the model's threshold).
+        centres: Candidate points for the learned and rigid models; ``oracle_centres`` for the oracle,
+            whose every candidate is a simulated press.
+        points: Cloud size.
+    """
+
+    dishes: tuple[str, ...] = ("bowl", "plate", "pan", "square")
+    up_axis: str = "z"
+    placements: int = 20
+    planners: tuple[str, ...] = PLANNERS
+    models: tuple[str, ...] = ("local", "rigid")
+    target: float | None = 0.98
+    confidence: float | None = None
+    centres: int = 128
+    oracle_centres: int = 24
+    points: int = 2048
+    n_sets: int = 50
+    seed: int = 0
+    paper_model: str | None = None
+
+    def __post_init__(self):
+        for p in self.planners:
+            if p not in PLANNERS:
+                raise InputError(f"unknown planner {p!r} in --planners; use {', '.join(PLANNERS)}")
+        for m in self.models:
+            if m not in MODELS:
+                raise InputError(f"unknown model {m!r} in --models; use {', '.join(MODELS)}")
+        if "paper" in self.models and not self.paper_model:
+            raise InputError("the paper model needs trained weights: give --paper-model DIR (sponge train --arch paper)")
+        if self.placements < 1:
+            raise InputError(f"--placements must be at least 1, got {self.placements}")
+
+    def key(self) -> dict:
+        return {k: v for k, v in dataclasses.asdict(self).items() if k not in ("dishes", "placements", "planners", "models")}
+
+
+def placement(seed: int, dish: str, k: int) -> tuple[float, list[float]]:
+    """The k-th random placement of a dish: yaw in [-180, 180) degrees, shift up to 10 cm on the table."""
+    rng = np.random.default_rng([seed, k, *dish.encode()])
+    return float(rng.uniform(-180, 180)), [float(rng.uniform(-0.1, 0.1)), float(rng.uniform(-0.1, 0.1)), 0.0]
+
+
+def _model(name: str, dish: Dish, spec: BenchmarkSpec):
+    from sponge.model.nets import load_model
+    from sponge.model.rigid import RigidFootprint
+    from sponge.model.simulated import SimulatedContact
+
+    if name == "local":
+        return load_model("default")
+    if name == "paper":
+        return load_model(spec.paper_model)
+    if name == "rigid":
+        return RigidFootprint()
+    return SimulatedContact(dish)
+
+
+def run_benchmark(spec: BenchmarkSpec, out: str | Path, log=print) -> list[dict]:
+    """Run (or resume) the benchmark into ``out/results.json``; returns all rows."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    results_path = out / "results.json"
+    rows: list[dict] = []
+    if results_path.is_file():
+        try:
+            saved = json.loads(results_path.read_text())
+        except ValueError:
+            raise InputError(f"{results_path} is not readable JSON; move it away to start over") from None
+        if saved.get("spec") != spec.key():
+            raise InputError(f"{results_path} was made with other settings; use another --out or delete it")
+        rows = saved["rows"]
+    done = {(r["dish"], r["placement"], r["model"], r["planner"]) for r in rows}
+    dishes = [resolve_dish(d, spec.up_axis) for d in spec.dishes]
+    for dish_name, base in zip(spec.dishes, dishes):
+        for k in range(spec.placements):
+            yaw, shift = placement(spec.seed, dish_name, k)
+            todo = [(m, p) for m in spec.models for p in spec.planners
+                    if (base.name, k, m, p) not in done and not (m == "oracle" and p == "paper")]
+            if not todo:
+                continue
+            dish = place_dish(base, yaw, shift)
+            cloud = capture(dish, spec.points)
+            for model_name, planner in todo:
+                model = _model(model_name, dish, spec)
+                settings = PlanSettings(planner=planner, target=spec.target, n_sets=spec.n_sets, seed=spec.seed + k,
+                                        centres=spec.oracle_centres if model_name == "oracle" else spec.centres,
+                                        confidence=None if model_name in ("rigid", "oracle") else spec.confidence,
+                                        fill_gaps=model_name != "oracle")
+                try:
+                    plan = plan_coverage(cloud, model, settings)
+                except InputError:  # the target is out of reach: cover every reachable point
+                    settings = dataclasses.replace(settings, target=None)
+                    plan = plan_coverage(cloud, model, settings)
+                run = execute(dish, cloud, plan.indices, plan.yaws)
+                row = dict(dish=base.name, placement=k, model=model_name, planner=planner, waypoints=len(plan),
+                           lower_bound=plan.lower_bound, predicted_coverage=round(plan.coverage, 5),
+                           coverage=round(run.coverage, 5), failed_presses=int((~run.converged).sum()),
+                           path_length_m=round(plan.path_length, 4), plan_time_s=plan.timings["total"],
+                           execute_time_s=round(run.wall_time, 2),
+                           target_used="max" if settings.target is None else settings.target)
+                rows.append(row)
+                write_json(results_path, {"spec": spec.key(), "rows": rows,
+                                          "updated": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())})
+                log(_row_text(row))
+    return rows
+
+
+def _row_text(r: dict) -> str:
+    head = f"{r['dish']:12s} #{r['placement']:<2d} {r['model']:6s} {r['planner']:6s}"
+    return (f"{head} {r['waypoints']:3d} presses, coverage {r['coverage']:.2%} (predicted "
+            f"{r['predicted_coverage']:.2%}), {r['failed_presses']} failed, path {r['path_length_m']:.2f} m, "
+            f"plan {r['plan_time_s']:.1f} s")
+
+
+def aggregate(rows: list[dict]) -> list[dict]:
+    """Mean executed coverage, waypoints and path per (dish, model, planner), and over all dishes."""
+    groups: dict = {}
+    for r in rows:
+        groups.setdefault((r["dish"], r["model"], r["planner"]), []).append(r)
+    for r in rows:
+        groups.setdefault(("all dishes", r["model"], r["planner"]), []).append(r)
+    table = []
+    for (dish, model, planner), members in groups.items():
+        table.append(dict(
+            dish=dish, model=model, planner=planner, runs=len(members),
+            coverage=statistics.mean(m["coverage"] for m in members),
+            coverage_min=min(m["coverage"] for m in members),
+            predicted_coverage=statistics.mean(m["predicted_coverage"] for m in members),
+            waypoints=statistics.mean(m["waypoints"] for m in members),
+            path_length_m=statistics.mean(m["path_length_m"] for m in members),
+            plan_time_s=statistics.median(m["plan_time_s"] for m in members),
+            failed_presses=sum(m["failed_presses"] for m in members),
+            reachable_only=sum(m["target_used"] == "max" for m in members)))
+    return table
+
+
+def markdown_table(table: list[dict]) -> str:
+    lines = ["| dish | model | planner | runs | executed coverage % (min) | predicted % | waypoints | path m | "
+             "plan s | failed presses |", "|---|---|---|---:|---:|---:|---:|---:|---:|---:|"]
+    for e in table:
+        lines.append(
+            f"| {e['dish']} | {e['model']} | {e['planner']} | {e['runs']} | {e['coverage'] * 100:.2f} "
+            f"({e['coverage_min'] * 100:.1f}) | {e['predicted_coverage'] * 100:.2f} | {e['waypoints']:.1f} | "
+            f"{e['path_length_m']:.2f} | {e['plan_time_s']:.1f} | {e['failed_presses']} |"
+            + ("" if not e["reachable_only"] else f" {e['reachable_only']} plan(s): target out of reach, every "
+               "reachable point planned |"))
+    return "\n".join(lines) + "\n"
+
+
+def save_outputs(rows: list[dict], out: str | Path) -> dict:
+    """``table.md``, ``summary.json`` and ``coverage_vs_waypoints.png`` from the rows."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out = Path(out)
+    table = aggregate(rows)
+    (out / "table.md").write_text(markdown_table(table))
+    write_json(out / "summary.json", {"table": table})
+    fig, ax = plt.subplots(figsize=(7, 5))
+    markers = {"paper": "s", "greedy": "^", "ilp": "o"}
+    colours = {"local": "#1f77b4", "paper": "#9467bd", "rigid": "#7f7f7f", "oracle": "#2ca02c"}
+    for e in table:
+        if e["dish"] == "all dishes":
+            continue
+        ax.scatter(e["waypoints"], e["coverage"] * 100, marker=markers[e["planner"]], c=colours[e["model"]], s=45)
+        ax.annotate(e["dish"], (e["waypoints"], e["coverage"] * 100), fontsize=7, xytext=(3, 2),
+                    textcoords="offset points")
+    for planner, marker in markers.items():
+        ax.scatter([], [], marker=marker, c="black", label=f"{planner} planner")
+    for model, colour in colours.items():
+        ax.scatter([], [], marker="o", c=colour, label=f"{model} model")
+    ax.axhline(98, color="#d62728", lw=0.8, ls="--")
+    ax.set_xlabel("waypoints (mean over placements)")
+    ax.set_ylabel("executed coverage (%)")
+    ax.set_title("coverage against waypoints, per dish")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(out / "coverage_vs_waypoints.png", dpi=110)
+    plt.close(fig)
+    return {"table": table}

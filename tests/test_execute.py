@@ -1,0 +1,80 @@
+import json
+
+import numpy as np
+import pytest
+
+from sponge.check.benchmark import aggregate, placement
+from sponge.check.execute import execute
+from sponge.cli import main
+from sponge.geometry.dishes import make_dish, place_dish
+from sponge.model.simulated import SimulatedContact
+from sponge.perception.camera import capture
+from sponge.plan.planner import PlanSettings, plan_coverage
+
+pytestmark = pytest.mark.slow
+
+
+def test_a_plan_from_the_oracle_gets_exactly_its_predicted_coverage_when_executed():
+    # The oracle's maps are the physics' own: executing its plan must reproduce them press by press.
+    dish = place_dish(make_dish("plate"), 40.0, [0.05, -0.02, 0.0])
+    cloud = capture(dish, 1024)
+    plan = plan_coverage(cloud, SimulatedContact(dish),
+                         PlanSettings(planner="greedy", centres=6, yaws_deg=(0.0, 90.0), target=None,
+                                      fill_gaps=False))
+    run = execute(dish, cloud, plan.indices, plan.yaws)
+    assert len(plan) >= 2 and run.converged.all()
+    assert np.array_equal(run.contact, plan.maps)
+    assert run.coverage == pytest.approx(plan.coverage)
+    summary = run.summary()
+    assert sum(w["new_points"] for w in summary["per_waypoint"]) == int(run.covered.sum())
+
+
+def test_execute_cli_measures_a_plan(tmp_path):
+    out = tmp_path / "plan"
+    assert main(["plan", "--dish", "plate", "--points", "1024", "--centres", "24", "--model", "rigid",
+                 "--planner", "greedy", "--target", "0.6", "--out", str(out)]) == 0
+    png = tmp_path / "executed.png"
+    assert main(["execute", "--plan", str(out / "plan.json"), "--json", "--png", str(png)]) == 0
+
+
+def test_execute_refuses_what_it_cannot_run(capsys, tmp_path):
+    cloud = capture(make_dish("plate"), 1024)
+    np.save(tmp_path / "scan.npy", np.c_[cloud.points, cloud.normals])
+    assert main(["plan", "--cloud", str(tmp_path / "scan.npy"), "--model", "rigid", "--planner", "greedy",
+                 "--target", "0.5", "--centres", "16", "--out", str(tmp_path / "p")]) == 0
+    capsys.readouterr()
+    for plan, needle in ((tmp_path / "p" / "plan.json", "no mesh"), (tmp_path / "none.json", "does not exist")):
+        assert main(["execute", "--plan", str(plan)]) == 2
+        err = capsys.readouterr().err
+        assert needle in err and len(err.strip().splitlines()) == 1
+    (tmp_path / "bad.json").write_text("{not json")
+    assert main(["execute", "--plan", str(tmp_path / "bad.json")]) == 2
+    assert "not a JSON plan" in capsys.readouterr().err
+
+
+def test_quick_benchmark_writes_table_and_resumes(capsys, tmp_path):
+    out = tmp_path / "bench"
+    assert main(["benchmark", "--quick", "--out", str(out), "--json"]) == 0
+    first = json.loads(capsys.readouterr().out)
+    rows = first["rows"]
+    assert {(r["model"], r["planner"]) for r in rows} == {("local", "paper"), ("local", "ilp"),
+                                                          ("rigid", "paper"), ("rigid", "ilp")}
+    for r in rows:
+        assert 0.3 < r["coverage"] <= 1 and r["waypoints"] >= 3
+    assert "| plate | local | ilp |" in (out / "table.md").read_text()
+    assert (out / "coverage_vs_waypoints.png").read_bytes()[:4] == b"\x89PNG"
+    before = (out / "results.json").read_bytes()
+    assert main(["benchmark", "--quick", "--out", str(out), "--json"]) == 0  # everything done: nothing reruns
+    assert (out / "results.json").read_bytes() == before
+    assert main(["benchmark", "--quick", "--seed", "5", "--out", str(out)]) == 2  # other settings: refused
+    assert (out / "results.json").read_bytes() == before
+
+
+def test_aggregate_means_and_placements_are_seeded():
+    rows = [dict(dish="a", placement=k, model="local", planner="ilp", coverage=c, predicted_coverage=1.0, target_used=0.98,
+                 waypoints=w, path_length_m=1.0, plan_time_s=1.0, failed_presses=0)
+            for k, (c, w) in enumerate([(0.9, 10), (1.0, 20)])]
+    table = {(e["dish"], e["planner"]): e for e in aggregate(rows)}
+    assert table[("a", "ilp")]["coverage"] == pytest.approx(0.95)
+    assert table[("all dishes", "ilp")]["waypoints"] == 15
+    assert placement(0, "bowl", 3) == placement(0, "bowl", 3) != placement(0, "bowl", 4)
