@@ -1,21 +1,24 @@
 """Planners side by side: waypoints, lower bound, path length and plan time per dish.
 
 Usage: python benchmarks/plan.py [--dishes bowl,plate,pan,square] [--ycb] [--target 0.98]
-                                 [--model default] [--repeats 1]
+                                 [--confidence P] [--model default] [--repeats 1]
 
 Every planner gets the same model and cloud (2048 points) and the ILP/greedy planners the same
 candidates. Plan time includes inference. Ratios (ilp / paper, greedy / paper) are what to compare on
-a noisy machine; times are medians over --repeats.
+a noisy machine; times are medians over --repeats. Where no candidate set reaches the target, every
+reachable point is planned instead (target "max" in the table).
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import statistics
 from pathlib import Path
 
+from sponge.exceptions import InputError
 from sponge.geometry.dishes import make_dish
 from sponge.geometry.mesh_io import load_dish
 from sponge.model.nets import load_model
@@ -32,6 +35,7 @@ def main():
     parser.add_argument("--target", default="0.98", help="coverage target, or max")
     parser.add_argument("--model", default="default")
     parser.add_argument("--repeats", type=int, default=1)
+    parser.add_argument("--confidence", type=float, help="planning confidence (default: the model's threshold)")
     parser.add_argument("--json", help="also write the rows here")
     args = parser.parse_args()
     target = None if args.target == "max" else float(args.target)
@@ -41,19 +45,24 @@ def main():
         dishes += [load_dish(SHARED / f"{n}_ycb.obj", up_axis="y") for n in ("bowl", "plate")]
     rows = []
     print(f"target {args.target}, model {args.model}")
-    print(f"{'dish':10s} {'planner':7s} {'waypoints':>9s} {'bound':>5s} {'covered':>8s} {'path m':>7s} {'time s':>7s}")
+    print(f"{'dish':10s} {'planner':7s} {'target':>6s} {'waypoints':>9s} {'bound':>5s} {'covered':>8s} {'path m':>7s} {'time s':>7s}")
     for dish in dishes:
         cloud = capture(dish, 2048)
         results = {}
         for planner in ("paper", "greedy", "ilp"):
-            plans = [plan_coverage(cloud, model, PlanSettings(planner=planner, target=target)) for _ in range(args.repeats)]
+            settings = PlanSettings(planner=planner, target=target, confidence=args.confidence)
+            try:
+                plan_coverage(cloud, model, settings)
+            except InputError:  # out of reach on this dish: every reachable point, as the benchmark does
+                settings = dataclasses.replace(settings, target=None)
+            plans = [plan_coverage(cloud, model, settings) for _ in range(args.repeats)]
             plan = plans[0]
             time_s = statistics.median(p.timings["total"] for p in plans)
-            results[planner] = dict(dish=dish.name, planner=planner, waypoints=len(plan), lower_bound=plan.lower_bound,
+            results[planner] = dict(dish=dish.name, planner=planner, target="max" if settings.target is None else target, waypoints=len(plan), lower_bound=plan.lower_bound,
                                     predicted_coverage=round(plan.coverage, 4), path_length_m=round(plan.path_length, 3),
                                     plan_time_s=round(time_s, 2), candidates=plan.candidates)
             r = results[planner]
-            print(f"{r['dish']:10s} {planner:7s} {r['waypoints']:9d} {str(r['lower_bound'] or '-'):>5s} "
+            print(f"{r['dish']:10s} {planner:7s} {str(r['target']):>6s} {r['waypoints']:9d} {str(r['lower_bound'] or '-'):>5s} "
                   f"{r['predicted_coverage']:8.4f} {r['path_length_m']:7.3f} {r['plan_time_s']:7.2f}", flush=True)
         paper = results["paper"]
         for planner in ("greedy", "ilp"):
