@@ -78,3 +78,22 @@ def test_aggregate_means_and_placements_are_seeded():
     assert table[("a", "ilp")]["coverage"] == pytest.approx(0.95)
     assert table[("all dishes", "ilp")]["waypoints"] == 15
     assert placement(0, "bowl", 3) == placement(0, "bowl", 3) != placement(0, "bowl", 4)
+
+
+def test_sliding_between_two_presses_wipes_the_band_between_them():
+    dish = make_dish("plate")
+    cloud = capture(dish, 1024)
+    # Short sides facing each other, 12 cm apart: the 7.8 cm wide footprints leave a 4 cm band between.
+    a, b = cloud.nearest([-0.06, 0.0, 0.0]), cloud.nearest([0.06, 0.0, 0.0])
+    pressed = execute(dish, cloud, [a, b], [np.pi / 2, np.pi / 2])
+    slid = execute(dish, cloud, [a, b], [np.pi / 2, np.pi / 2], slide=True)
+    assert pressed.converged.all() and slid.converged.all() and not slid.slide_failures[1]
+    assert not slid.swept[0].any() and slid.swept[1].sum() > 20
+    # The band between the two footprints is wiped only on the way, and everything wiped lies along it.
+    between = np.abs(cloud.points[:, 0]) < 0.015
+    assert not (pressed.covered & between).any() and (slid.covered & between).sum() > 10
+    assert slid.coverage > pressed.coverage
+    reach = np.hypot(0.056, 0.039) + 0.01  # the sponge's half diagonal and a margin
+    swept_points = cloud.points[slid.swept[1]]
+    assert np.all(np.abs(swept_points[:, 1]) < reach) and np.all(np.abs(swept_points[:, 0]) < 0.06 + reach)
+    assert slid.path_length == pytest.approx(0.12, rel=0.1)

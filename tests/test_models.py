@@ -54,7 +54,17 @@ def test_yaw_after_transform_names_the_same_placement():
 
 def _random_model(arch):
     config = NetConfig(arch=arch)
-    return LearnedContact(build_net(config, seed=1), config)
+    return LearnedContact(build_net(config, seed=1), config, bf16=False)  # exact arithmetic for the 1e-5 test
+
+
+def test_bfloat16_inference_keeps_the_maps(bowl_cloud):
+    rng = np.random.default_rng(4)
+    indices, yaws = rng.integers(0, len(bowl_cloud), 16), rng.uniform(-1.5, 1.5, 16)
+    exact, fast = load_model("default"), load_model("default")
+    exact.bf16, fast.bf16 = False, True
+    p32, p16 = exact.predict(bowl_cloud, indices, yaws), fast.predict(bowl_cloud, indices, yaws)
+    assert np.abs(p32 - p16).mean() < 2e-3
+    assert ((p32 >= exact.threshold) == (p16 >= exact.threshold)).mean() > 0.995
 
 
 def test_local_model_is_pose_invariant_and_paper_model_is_not(bowl, bowl_cloud):

@@ -109,8 +109,11 @@ def test_paper_planner_keeps_its_smallest_random_cover():
             maps[row, max(0, i - 1): i + 2] = True
         return maps
 
-    presses, covered = random_covers(predict, lambda i, y: True, n, 1.0, n_sets=20, seed=1)
-    one, _ = random_covers(predict, lambda i, y: True, n, 1.0, n_sets=1, seed=1)
+    presses, maps, predicted = random_covers(predict, lambda i, y: True, n, 1.0, n_sets=20, seed=1)
+    covered = maps.any(axis=0)
+    assert np.array_equal(maps, predict(np.array([p[0] for p in presses]), None))
+    one, _, _ = random_covers(predict, lambda i, y: True, n, 1.0, n_sets=1, seed=1)
+    assert predicted >= 20 * n // 3
     assert covered.all()
     assert n // 3 <= len(presses) <= len(one)
 
@@ -136,8 +139,9 @@ def test_placed_dish_is_rebuilt_from_its_source():
     placed = place_dish(make_dish("pan"), 30.0, [0.1, -0.2, 0.05])
     rebuilt = dish_from_source(json.loads(json.dumps(placed.source)))
     assert np.allclose(rebuilt.mesh.vertices, placed.mesh.vertices)
-    assert np.allclose(placed.mesh.centroid - make_dish("pan").mesh.centroid,
-                       placed.mesh.centroid - make_dish("pan").mesh.centroid)
+    c, s = np.cos(np.radians(30.0)), np.sin(np.radians(30.0))
+    turned = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]]) @ make_dish("pan").mesh.centroid
+    assert np.allclose(placed.mesh.centroid, turned + [0.1, -0.2, 0.05])
     assert len(rebuilt.convex_parts) == len(placed.convex_parts)
 
 

@@ -286,9 +286,7 @@ def cmd_execute(args) -> int:
     from sponge.plan.plan_file import cloud_from_record, read_plan
 
     record = read_plan(args.plan)
-    if args.slide:
-        raise SpongeError("--slide (en-route contact) is not available yet; execute without it")
-    result = execute_record(record)
+    result = execute_record(record, slide=args.slide)
     summary = result.summary()
     summary["predicted_coverage"] = record["summary"]["predicted_coverage"]
     if args.png:
@@ -301,7 +299,7 @@ def cmd_execute(args) -> int:
         title = (f"{record['dish']['name']}: executed {summary['waypoints']} presses, measured coverage "
                  f"{summary['coverage']:.1%} (predicted {summary['predicted_coverage']:.1%}), "
                  f"{summary['failed_presses']} failed")
-        save_plan_png(args.png, cloud, indices, yaws, result.contact.sum(axis=0),
+        save_plan_png(args.png, cloud, indices, yaws, (result.contact | result.swept).sum(axis=0),
                       SpongeSpec.from_dict(record["sponge"]).size, title, record.get("start"), counted="measured")
     if args.json:
         print(json.dumps(summary))
@@ -311,7 +309,9 @@ def cmd_execute(args) -> int:
           f"failed, path {summary['path_length_m']:.3f} m, {summary['wall_time_s']:.1f} s")
     for w in summary["per_waypoint"]:
         state = "ok" if w["converged"] else f"FAILED: {w['failure']}"
-        print(f"  {w['order'] + 1:3d}: {w['contact_points']:4d} points touched, {w['new_points']:4d} new  {state}")
+        swept = f", {w['swept_points']:4d} swept on the way" if args.slide else ""
+        print(f"  {w['order'] + 1:3d}: {w['contact_points']:4d} points pressed{swept}, {w['new_points']:4d} new  {state}"
+              + (f" ({w['slide_failure']})" if w["slide_failure"] else ""))
     return 0
 
 
@@ -339,6 +339,20 @@ def cmd_benchmark(args) -> int:
         return 0
     print((Path(args.out) / "table.md").read_text())
     print(f"wrote {args.out}/results.json, table.md, summary.json, coverage_vs_waypoints.png")
+    return 0
+
+
+def cmd_image_coverage(args) -> int:
+    from sponge.check.image_coverage import MarkerColour, image_coverage
+
+    hue = _floats(args.hue, 2, "--hue")
+    colour = MarkerColour(hue_deg=(hue[0], hue[1]), min_saturation=args.min_saturation, min_value=args.min_value)
+    result = image_coverage(args.before, args.after, args.mask, colour)
+    if args.json:
+        print(json.dumps(result))
+    else:
+        print(f"coverage {result['coverage_percent']:.2f}% ({result['n_before']} marker pixels before, "
+              f"{result['n_after']} after, on {result['object_pixels']} object pixels)")
     return 0
 
 
@@ -442,6 +456,16 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--out", required=True, help="folder for results.json, table.md and the plot (resumes)")
     b.add_argument("--json", action="store_true", help="print one JSON object")
     b.set_defaults(func=cmd_benchmark)
+
+    ic = sub.add_parser("image-coverage", help="the paper's real-robot metric from before/after photos")
+    ic.add_argument("before", help="photo of the object with the marker, before wiping")
+    ic.add_argument("after", help="photo after wiping, same camera and framing")
+    ic.add_argument("--mask", help="white-on-black image of the object: only its pixels count")
+    ic.add_argument("--hue", default="190,260", help="marker hue range in degrees (default 190,260: blue)")
+    ic.add_argument("--min-saturation", type=float, default=0.35, help="default 0.35")
+    ic.add_argument("--min-value", type=float, default=0.15, help="default 0.15")
+    ic.add_argument("--json", action="store_true")
+    ic.set_defaults(func=cmd_image_coverage)
 
     d = sub.add_parser("dataset", help="inspect a contact dataset")
     dsub = d.add_subparsers(dest="dataset_command", required=True, parser_class=_Parser)

@@ -118,8 +118,9 @@ def run_benchmark(spec: BenchmarkSpec, out: str | Path, log=print) -> list[dict]
                 continue
             dish = place_dish(base, yaw, shift)
             cloud = capture(dish, spec.points)
+            models = {name: _model(name, dish, spec) for name in {m for m, _ in todo}}
             for model_name, planner in todo:
-                model = _model(model_name, dish, spec)
+                model = models[model_name]
                 settings = PlanSettings(planner=planner, target=spec.target, n_sets=spec.n_sets, seed=spec.seed + k,
                                         centres=spec.oracle_centres if model_name == "oracle" else spec.centres,
                                         confidence=None if model_name in ("rigid", "oracle") else spec.confidence,

@@ -16,10 +16,10 @@ import numpy as np
 from sponge.exceptions import InputError
 from sponge.geometry.dishes import Dish, dish_from_source
 from sponge.perception.camera import PointCloud
-from sponge.plan.tour import path_length
 from sponge.sim.labels import LabelRule
-from sponge.sim.press import PressSpec, press
+from sponge.sim.press import PressResult, PressSpec, press
 from sponge.sim.scene import PressScene, SimSpec
+from sponge.sim.slide import slide as slide_to
 from sponge.sim.sponge_body import SpongeSpec
 
 
@@ -31,8 +31,10 @@ class Execution:
         contact: (W, N) bool real contact map of each press (empty for failed presses).
         converged: (W,) bool.
         failures: (W,) str failure reason per press ("" when converged).
-        path_length: Open path between the press points (m).
+        path_length: Open path between the press points (m); over the surface when sliding.
         wall_time: s.
+        swept: (W, N) bool contact while sliding to each waypoint (all False without ``slide``).
+        slide_failures: (W,) str why the slide to each waypoint stopped early ("" when it did not).
     """
 
     contact: np.ndarray
@@ -40,10 +42,12 @@ class Execution:
     failures: list[str]
     path_length: float
     wall_time: float
+    swept: np.ndarray
+    slide_failures: list[str]
 
     @property
     def covered(self) -> np.ndarray:
-        return self.contact.any(axis=0) if len(self.contact) else np.zeros(0, dtype=bool)
+        return (self.contact | self.swept).any(axis=0)
 
     @property
     def coverage(self) -> float:
@@ -52,12 +56,16 @@ class Execution:
     def summary(self) -> dict:
         seen = np.zeros(self.contact.shape[1], dtype=bool)
         per_waypoint = []
-        for k, contact in enumerate(self.contact):
+        for k, (contact, swept) in enumerate(zip(self.contact, self.swept)):
+            touched = contact | swept
             per_waypoint.append({"order": k, "converged": bool(self.converged[k]), "failure": self.failures[k],
-                                 "contact_points": int(contact.sum()), "new_points": int((contact & ~seen).sum())})
-            seen |= contact
+                                 "contact_points": int(contact.sum()), "swept_points": int(swept.sum()),
+                                 "slide_failure": self.slide_failures[k],
+                                 "new_points": int((touched & ~seen).sum())})
+            seen |= touched
         return {"coverage": round(self.coverage, 6), "waypoints": int(len(self.contact)),
                 "failed_presses": int((~self.converged).sum()), "path_length_m": round(self.path_length, 5),
+                "press_coverage": round(float(self.contact.any(axis=0).mean()), 6) if len(self.contact) else 0.0,
                 "wall_time_s": round(self.wall_time, 2), "per_waypoint": per_waypoint}
 
 
@@ -77,22 +85,41 @@ def dish_for_plan(record: dict) -> Dish:
 
 
 def execute(dish: Dish, cloud: PointCloud, indices, yaws, sponge: SpongeSpec = SpongeSpec(),
-            spec: PressSpec = PressSpec(), rule: LabelRule = LabelRule(), sim: SimSpec = SimSpec()) -> Execution:
-    """Press at every (index, yaw) in order and label each press's contact on ``cloud``."""
+            spec: PressSpec = PressSpec(), rule: LabelRule = LabelRule(), sim: SimSpec = SimSpec(),
+            slide: bool = False, speed: float = 0.05) -> Execution:
+    """Press at every (index, yaw) in order and label each press's contact on ``cloud``.
+
+    With ``slide`` the sponge stays pressed between waypoints and slides over the surface at
+    ``speed`` m/s (after a failed press it starts the next one afresh); what it touches on the way
+    counts toward coverage.
+    """
     began = time.perf_counter()
     scene = PressScene(dish, sponge, sim)
-    contact = np.zeros((len(indices), len(cloud)), dtype=bool)
-    converged = np.zeros(len(indices), dtype=bool)
-    failures = []
+    count = len(indices)
+    contact = np.zeros((count, len(cloud)), dtype=bool)
+    swept = np.zeros((count, len(cloud)), dtype=bool)
+    converged = np.zeros(count, dtype=bool)
+    failures, slide_failures = [], []
+    length = 0.0
+    previous: PressResult | None = None
     for k, (index, yaw) in enumerate(zip(indices, yaws)):
-        result = press(scene, cloud, int(index), float(yaw), spec, rule)
+        if slide and previous is not None and previous.converged:
+            moved = slide_to(scene, cloud, previous.index, previous.yaw, int(index), float(yaw), spec, rule, speed)
+            result, swept[k] = moved.arrival, moved.swept
+            slide_failures.append(moved.failure)
+            length += moved.length
+        else:
+            result = press(scene, cloud, int(index), float(yaw), spec, rule)
+            slide_failures.append("")
+            if k > 0:
+                length += float(np.linalg.norm(cloud.points[index] - cloud.points[indices[k - 1]]))
         contact[k], converged[k] = result.contact, result.converged
         failures.append(result.failure)
-    return Execution(contact, converged, failures, path_length(cloud.points, np.asarray(indices, dtype=int)),
-                     time.perf_counter() - began)
+        previous = result
+    return Execution(contact, converged, failures, length, time.perf_counter() - began, swept, slide_failures)
 
 
-def execute_record(record: dict) -> Execution:
+def execute_record(record: dict, slide: bool = False) -> Execution:
     """Execute a loaded plan file (see ``sponge.plan.plan_file``)."""
     from sponge.plan.plan_file import cloud_from_record
 
@@ -101,9 +128,9 @@ def execute_record(record: dict) -> Execution:
     indices = [w["cloud_index"] for w in record["waypoints"]]
     yaws = [np.radians(w["yaw_deg"]) for w in record["waypoints"]]
     press_spec = PressSpec(**record["press"])
-    result = execute(dish, cloud, indices, yaws, SpongeSpec.from_dict(record["sponge"]), press_spec)
+    result = execute(dish, cloud, indices, yaws, SpongeSpec.from_dict(record["sponge"]), press_spec, slide=slide)
     start = record.get("start")
-    if start is not None:
-        result = dataclasses.replace(result, path_length=path_length(cloud.points, np.asarray(indices, dtype=int),
-                                                                     start))
+    if start is not None and len(indices):  # the way from the start to the first press
+        lead = float(np.linalg.norm(cloud.points[indices[0]] - np.asarray(start, dtype=float)))
+        result = dataclasses.replace(result, path_length=result.path_length + lead)
     return result

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import os
 from pathlib import Path
 
 import numpy as np
@@ -133,15 +134,39 @@ def paper_inputs(cloud_points, cloud_normals, index: int, yaw: float) -> np.ndar
     return np.concatenate([centred, cloud_normals, contact], axis=1).astype(np.float32)
 
 
-class LearnedContact(ContactModel):
-    """A trained ``PointNetSeg`` behind the contact-model interface."""
+def native_bf16() -> bool:
+    """Whether this CPU multiplies bfloat16 in hardware (AMX or AVX512-BF16).
 
-    def __init__(self, net: PointNetSeg, config: NetConfig, card: dict | None = None):
+    Where it does, inference in bfloat16 runs about 2.5x faster than float32 and changes the
+    predicted probabilities by 1e-4 on average (``BENCHMARKS.md``); elsewhere bfloat16 is emulated and
+    slower, so float32 stays. ``SPONGE_PRECISION=fp32`` or ``bf16`` overrides the choice.
+    """
+    forced = os.environ.get("SPONGE_PRECISION", "").lower()
+    if forced in ("fp32", "bf16"):
+        return forced == "bf16"
+    probes = ("_is_amx_tile_supported", "_is_avx512_bf16_supported")
+    return any(getattr(torch.cpu, name, lambda: False)() for name in probes)
+
+
+class LearnedContact(ContactModel):
+    """A trained ``PointNetSeg`` behind the contact-model interface.
+
+    Args:
+        bf16: Run inference in bfloat16 (default: where the CPU does it in hardware).
+    """
+
+    def __init__(self, net: PointNetSeg, config: NetConfig, card: dict | None = None, bf16: bool | None = None):
         self.net = net.eval()
         self.config = config
         self.card = card or {}
         self.name = config.arch
         self.threshold = config.threshold
+        self.bf16 = native_bf16() if bf16 is None else bf16
+
+    def _probabilities(self, features: np.ndarray, mask: np.ndarray) -> np.ndarray:
+        with torch.autocast("cpu", dtype=torch.bfloat16, enabled=self.bf16):
+            logits = self.net(torch.from_numpy(features), torch.from_numpy(mask))
+        return torch.sigmoid(logits.float()).numpy()
 
     @torch.no_grad()
     def predict(self, cloud: PointCloud, indices, yaws, batch: int = 64) -> np.ndarray:
@@ -152,8 +177,7 @@ class LearnedContact(ContactModel):
             if self.config.arch == "paper":
                 feats = np.stack([paper_inputs(cloud.points, cloud.normals, indices[k], yaws[k]) for k in chunk])
                 mask = np.ones(feats.shape[:2], dtype=bool)
-                out[start:start + len(chunk)] = torch.sigmoid(self.net(torch.from_numpy(feats),
-                                                                       torch.from_numpy(mask))).numpy()
+                out[start:start + len(chunk)] = self._probabilities(feats, mask)
                 continue
             patches = [local_inputs(cloud.points, cloud.normals, indices[k], yaws[k], self.config) for k in chunk]
             width = max(len(p[1]) for p in patches)
@@ -162,7 +186,7 @@ class LearnedContact(ContactModel):
             for row, (f, sampled, _, _) in enumerate(patches):
                 feats[row, : len(sampled)] = f
                 mask[row, : len(sampled)] = True
-            probs = torch.sigmoid(self.net(torch.from_numpy(feats), torch.from_numpy(mask))).numpy()
+            probs = self._probabilities(feats, mask)
             for row, (k, (_, sampled, crop, local)) in enumerate(zip(chunk, patches)):
                 out[k, sampled] = probs[row, : len(sampled)]
                 if len(crop) > len(sampled):  # the rest of the patch: nearest sampled neighbour

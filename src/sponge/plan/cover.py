@@ -123,7 +123,7 @@ def ilp_cover(matrix: np.ndarray, target: float = 1.0, time_limit: float = 1.0) 
 
 
 def random_covers(predict, fits, n_points: int, target: float, n_sets: int = 50, seed: int = 0,
-                  max_presses: int = 500) -> tuple[list[tuple[int, float]], np.ndarray]:
+                  max_presses: int = 500) -> tuple[list[tuple[int, float]], np.ndarray, int]:
     """The SPONGE paper's planner: ``n_sets`` random bottom-up covers; the one with fewest presses wins.
 
     Each cover repeats: pick a random uncovered point and a random yaw in [-90, 90) degrees, predict
@@ -137,13 +137,16 @@ def random_covers(predict, fits, n_points: int, target: float, n_sets: int = 50,
         fits: (index, yaw) -> bool.
 
     Returns:
-        The winning cover as (index, yaw) presses, and the points it covers.
+        The winning cover as (index, yaw) presses, their (W, N) maps, and how many maps were predicted
+        in all.
     """
     needed = needed_points(target, n_points)
     rng = np.random.default_rng(seed)
     covered = np.zeros((n_sets, n_points), dtype=bool)
     hopeless = np.zeros((n_sets, n_points), dtype=bool)
     presses: list[list[tuple[int, float]]] = [[] for _ in range(n_sets)]
+    maps_of: list[list[np.ndarray]] = [[] for _ in range(n_sets)]
+    predicted = 0
     for _ in range(max_presses):
         active = [s for s in range(n_sets) if covered[s].sum() < needed and (~covered[s] & ~hopeless[s]).any()]
         if not active:
@@ -163,8 +166,10 @@ def random_covers(predict, fits, n_points: int, target: float, n_sets: int = 50,
         if not picks:
             break
         maps = predict(np.array([p[1] for p in picks]), np.array([p[2] for p in picks]))
+        predicted += len(picks)
         for (s, index, yaw), contact in zip(picks, maps):
             presses[s].append((index, yaw))
+            maps_of[s].append(contact)
             covered[s] |= contact
             if not contact[index]:
                 hopeless[s, index] = True
@@ -173,4 +178,5 @@ def random_covers(predict, fits, n_points: int, target: float, n_sets: int = 50,
     done = reached >= needed
     pool = np.flatnonzero(done) if done.any() else np.flatnonzero(reached == reached.max())
     best = int(min(pool, key=lambda s: (len(presses[s]), -reached[s])))
-    return presses[best], covered[best]
+    maps = np.array(maps_of[best], dtype=bool).reshape(len(presses[best]), n_points)
+    return presses[best], maps, predicted

@@ -70,7 +70,7 @@ class Plan:
         maps: (W, N) bool predicted contact maps of the presses, in the same order.
         counts: (N,) int how many presses are predicted to touch each point.
         lower_bound: No plan from these candidates covers the target with fewer presses (or None).
-        candidates: How many candidate presses were scored.
+        candidates: How many candidate maps were predicted (by the paper planner: in all its covers).
         unreachable: Cloud indices no candidate is predicted to cover.
         path_length: Open path between the press points, from ``start`` when given (m).
         timings: Seconds spent per stage ("candidates", "predict", "cover", "tour", "total").
@@ -121,13 +121,12 @@ def plan_coverage(cloud: PointCloud, model: ContactModel, settings: PlanSettings
         return model.predict(cloud, np.asarray(indices), np.asarray(yaws, dtype=float)) >= threshold
 
     if settings.planner == "paper":
-        presses, _ = random_covers(predict, lambda i, y: fits(cloud, i, y, sponge, spec), len(cloud),
+        presses, maps, scored = random_covers(predict, lambda i, y: fits(cloud, i, y, sponge, spec), len(cloud),
                                    settings.target, settings.n_sets, settings.seed)
         timings["cover"] = time.perf_counter() - began
         indices = np.array([p[0] for p in presses], dtype=int)
         yaws = np.array([p[1] for p in presses], dtype=float)
-        maps = predict(indices, yaws)
-        lower_bound, scored, unreachable = None, settings.n_sets * len(presses), np.zeros(0, dtype=int)
+        lower_bound, unreachable = None, np.zeros(0, dtype=int)
         tic = time.perf_counter()
         order = two_opt(cloud.points[indices], start)
     else:
@@ -161,7 +160,7 @@ def _fill_gaps(cloud, predict, candidates: Candidates, matrix, settings, sponge,
     gaps = np.flatnonzero(~matrix.any(axis=0))
     if len(gaps) == 0:
         return candidates, matrix
-    # One new centre per cluster of gaps: farthest-point picks among the gap points, 1 cm apart.
+    # One new centre per cluster of gaps: the first gap point left, then those over 1 cm from it, ...
     centres, left = [], gaps.copy()
     while len(left):
         centres.append(left[0])

@@ -197,56 +197,82 @@ def press(
     if not (np.isfinite(spec.force) and spec.force > 0):
         raise InputError(f"press force must be a positive number of newtons, got {spec.force}")
     began = time.perf_counter()
-    rotation = tool_rotation(cloud.normals[index], yaw)
-    # Dish -> press frame: the contact point goes to the origin, its normal to +Z.
-    dish_rotation = rotation.T
-    dish_translation = -dish_rotation @ cloud.points[index]
+    _, dish_rotation, dish_translation = press_frame(cloud, index, yaw)
     scene.place_dish(dish_rotation, dish_translation)
     bottom0 = start_height(scene, dish_rotation, dish_translation, spec)
     scene.reset(spec.clearance + scene.sponge.size[2] + (bottom0 or 0.0), spec.force)
+    if bottom0 is None:
+        failure, net, step = "blocked: no collision-free start for the sponge within reach of this point", 0.0, 0
+    else:
+        failure, net, step = settle(scene, spec)
+    return finish(scene, cloud, index, yaw, spec, rule, failure, net, step, time.perf_counter() - began)
 
+
+def press_frame(cloud: PointCloud, index: int, yaw: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Tool rotation at a press, and the dish -> press frame transform (point to the origin, normal to +Z)."""
+    rotation = tool_rotation(cloud.normals[index], yaw)
+    dish_rotation = rotation.T
+    return rotation, dish_rotation, -dish_rotation @ cloud.points[index]
+
+
+def settle(scene: PressScene, spec: PressSpec, touched: bool = False) -> tuple[str, float, int]:
+    """Step until the force settles at the target, or fail. Returns (failure or "", net force, steps).
+
+    ``touched``: the sponge is already in contact (a slide arriving at its next waypoint).
+    """
     m, d = scene.model, scene.data
     dt = m.opt.timestep
     settle_steps = int(np.ceil(spec.settle_time / dt))
-    max_steps = int(np.ceil(spec.max_time / dt))
-    calm = 0
-    touched = False
-    blocked = bottom0 is None
-    failure = ("blocked: no collision-free start for the sponge within reach of this point" if blocked
-               else "timeout: the force did not settle at the target")
-    net = 0.0
-    step = 0
-    for step in range(1, 0 if blocked else max_steps + 1):
+    calm, net, step = 0, 0.0, 0
+    failure = "timeout: the force did not settle at the target"
+    for step in range(1, int(np.ceil(spec.max_time / dt)) + 1):
         mujoco.mj_step(m, d)
         net = float(d.qfrc_constraint[scene.rail_dof])
-        if not np.isfinite(net) or not np.all(np.isfinite(d.qvel)):
-            failure = "unstable: the simulation diverged"
-            break
-        if np.abs(d.qvel).max() > spec.max_node_speed:
-            failure = "unstable: nodes moved faster than the speed limit"
-            break
+        failure_now = unstable(scene, spec)
+        if failure_now:
+            return failure_now, net, step
         touched = touched or net > min(spec.contact_force, 0.5 * spec.force)
         if not touched and step * dt > spec.approach_timeout:
-            failure = "no contact: the sponge did not reach the surface in time"
-            break
+            return "no contact: the sponge did not reach the surface in time", net, step
         settled = abs(net - spec.force) < spec.force_tolerance * spec.force
         slow = abs(d.qvel[scene.rail_dof]) < spec.settle_speed
         calm = calm + 1 if (touched and settled and slow) else 0
         if calm >= settle_steps:
-            failure = ""
-            break
+            return "", net, step
+    return failure, net, step
 
+
+def unstable(scene: PressScene, spec: PressSpec) -> str:
+    """Why the simulation state is unusable ("" when it is fine)."""
+    d = scene.data
+    if not np.isfinite(d.qfrc_constraint[scene.rail_dof]) or not np.all(np.isfinite(d.qvel)):
+        return "unstable: the simulation diverged"
+    if np.abs(d.qvel).max() > spec.max_node_speed:
+        return "unstable: nodes moved faster than the speed limit"
+    return ""
+
+
+def current_contact(scene: PressScene, cloud: PointCloud, dish_rotation, dish_translation,
+                    rule: LabelRule) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+    """Contact map of the sponge's present state on ``cloud``, with nodes and forces in the dish frame."""
     forces_sim, penetration = node_contact_forces(scene)
+    nodes = (scene.data.flexvert_xpos - dish_translation) @ dish_rotation
+    forces = forces_sim @ dish_rotation
+    labels = contact_map(cloud.points, nodes, forces, scene.boundary, scene.sponge.radius, rule)
+    return labels, nodes, forces, penetration
+
+
+def finish(scene: PressScene, cloud: PointCloud, index: int, yaw: float, spec: PressSpec, rule: LabelRule,
+           failure: str, net: float, step: int, wall_time: float) -> PressResult:
+    """The result of a press that has settled (or failed) at (index, yaw): labels only when converged."""
+    rotation, dish_rotation, dish_translation = press_frame(cloud, index, yaw)
+    labels, nodes, forces, penetration = current_contact(scene, cloud, dish_rotation, dish_translation, rule)
     if not failure and penetration > spec.max_penetration:
         failure = f"penetration {penetration * 1e3:.2f} mm exceeds the {spec.max_penetration * 1e3:.1f} mm limit"
-    # Back to the dish frame.
-    nodes = (d.flexvert_xpos - dish_translation) @ dish_rotation
-    forces = forces_sim @ dish_rotation
     converged = failure == ""
-    labels = np.zeros(len(cloud), dtype=bool)
-    if converged:
-        labels = contact_map(cloud.points, nodes, forces, scene.boundary, scene.sponge.radius, rule)
-    finger = np.array([0.0, 0.0, float(d.qpos[scene.rail_qpos])])
+    if not converged:
+        labels = np.zeros(len(cloud), dtype=bool)
+    finger = np.array([0.0, 0.0, float(scene.data.qpos[scene.rail_qpos])])
     return PressResult(
         converged=converged,
         failure=failure,
@@ -257,8 +283,8 @@ def press(
         node_positions=nodes,
         node_forces=forces,
         max_penetration=penetration,
-        sim_time=step * dt,
-        wall_time=time.perf_counter() - began,
+        sim_time=step * scene.model.opt.timestep,
+        wall_time=wall_time,
         steps=step,
         contact=labels,
         tool_rotation=rotation,

@@ -1,0 +1,110 @@
+"""Sliding the pressed sponge over the surface from one waypoint to the next (en-route contact).
+
+The sponge stays pressed with the same force while the tool follows the shortest path over the
+cloud's surface between the two press points, its normal following the (smoothed) surface normal
+and its yaw turning evenly (the short way round, modulo the sponge's half-turn symmetry). As in a
+press, the tool stands still and the dish is moved: every step places the dish so that the path's
+next point lies under the finger. Contact is labelled along the way with the press's own rule.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+
+import mujoco
+import numpy as np
+from scipy.sparse import csgraph, csr_matrix
+from scipy.spatial import cKDTree
+
+from sponge.perception.camera import PointCloud
+from sponge.sim.frames import tool_rotation
+from sponge.sim.labels import LabelRule
+from sponge.sim.press import PressResult, PressSpec, current_contact, finish, settle, unstable
+from sponge.sim.scene import PressScene
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class SlideResult:
+    """A slide to the next waypoint and the press it ends in.
+
+    Attributes:
+        swept: (N,) bool cloud points touched on the way (the arrival's contact not included).
+        arrival: The press at the next waypoint, settled at the end of the slide.
+        failure: Why the slide stopped early ("" when it reached the waypoint).
+        length: Length of the surface path (m).
+    """
+
+    swept: np.ndarray
+    arrival: PressResult
+    failure: str
+    length: float
+
+
+def surface_path(cloud: PointCloud, start: int, end: int, spacing: float, neighbours: int = 8,
+                 normal_radius: float = 0.01) -> tuple[np.ndarray, np.ndarray]:
+    """Points and unit normals every ``spacing`` metres along the shortest path over the cloud.
+
+    The path runs through the cloud's k-nearest-neighbour graph; normals are the cloud's normals
+    averaged within ``normal_radius`` of each path point, so the tool does not wobble with noise.
+    """
+    tree = cKDTree(cloud.points)
+    distance, nearest = tree.query(cloud.points, k=neighbours + 1)
+    rows = np.repeat(np.arange(len(cloud)), neighbours)
+    graph = csr_matrix((distance[:, 1:].ravel(), (rows, nearest[:, 1:].ravel())), shape=(len(cloud),) * 2)
+    _, predecessors = csgraph.dijkstra(graph, directed=False, indices=start, return_predecessors=True)
+    nodes = [end]
+    while nodes[-1] != start and predecessors[nodes[-1]] >= 0:
+        nodes.append(int(predecessors[nodes[-1]]))
+    if nodes[-1] != start:  # disconnected pieces of cloud: go straight
+        nodes = [end, start]
+    polyline = cloud.points[nodes[::-1]]
+    arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(polyline, axis=0), axis=1))])
+    samples = np.linspace(0.0, arc[-1], max(2, int(np.ceil(arc[-1] / spacing)) + 1))
+    points = np.stack([np.interp(samples, arc, polyline[:, i]) for i in range(3)], axis=1)
+    normals = np.zeros_like(points)
+    for k, around in enumerate(tree.query_ball_point(points, normal_radius)):
+        normals[k] = cloud.normals[around].sum(axis=0) if around else cloud.normals[tree.query(points[k])[1]]
+    normals[0], normals[-1] = cloud.normals[start], cloud.normals[end]  # exact press frames at both ends
+    return points, normals / np.linalg.norm(normals, axis=1, keepdims=True)
+
+
+def slide(scene: PressScene, cloud: PointCloud, start: int, start_yaw: float, end: int, end_yaw: float,
+          spec: PressSpec = PressSpec(), rule: LabelRule = LabelRule(), speed: float = 0.05,
+          label_spacing: float = 0.002) -> SlideResult:
+    """Slide from the press at (start, start_yaw), which ``scene`` holds settled, to (end, end_yaw).
+
+    Args:
+        speed: Tool speed over the surface (m/s).
+        label_spacing: Contact is labelled every this many metres of path.
+    """
+    began = time.perf_counter()
+    m, d = scene.model, scene.data
+    dt = m.opt.timestep
+    points, normals = surface_path(cloud, start, end, speed * dt)
+    turn = (end_yaw - start_yaw + np.pi / 2) % np.pi - np.pi / 2  # the short way, modulo a half turn
+    yaws = start_yaw + turn * np.linspace(0.0, 1.0, len(points))
+    label_every = max(1, int(round(label_spacing / (speed * dt))))
+    swept = np.zeros(len(cloud), dtype=bool)
+    failure = ""
+    for k in range(1, len(points)):
+        dish_rotation = tool_rotation(normals[k], yaws[k]).T
+        dish_translation = -dish_rotation @ points[k]
+        scene.place_dish(dish_rotation, dish_translation)
+        mujoco.mj_step(m, d)
+        failure = unstable(scene, spec)
+        if failure:
+            break
+        if k % label_every == 0:
+            contact, _, _, penetration = current_contact(scene, cloud, dish_rotation, dish_translation, rule)
+            if penetration <= spec.max_penetration:
+                swept |= contact
+    length = float(np.linalg.norm(np.diff(points, axis=0), axis=1).sum())
+    if failure:  # start the next press afresh, as a robot would after lifting off
+        from sponge.sim.press import press
+
+        arrival = press(scene, cloud, end, end_yaw, spec, rule)
+        return SlideResult(swept, arrival, f"slide stopped: {failure}", length)
+    outcome, net, steps = settle(scene, spec, touched=True)
+    arrival = finish(scene, cloud, end, float(yaws[-1]), spec, rule, outcome, net, steps, time.perf_counter() - began)
+    return SlideResult(swept, arrival, "", length)
