@@ -40,7 +40,7 @@ def test_execute_cli_measures_a_plan(tmp_path):
 def test_execute_refuses_what_it_cannot_run(capsys, tmp_path):
     cloud = capture(make_dish("plate"), 1024)
     np.save(tmp_path / "scan.npy", np.c_[cloud.points, cloud.normals])
-    assert main(["plan", "--cloud", str(tmp_path / "scan.npy"), "--model", "rigid", "--planner", "greedy",
+    assert main(["plan", "--cloud", str(tmp_path / "scan.npy"), "--segmented", "--model", "rigid", "--planner", "greedy",
                  "--target", "0.5", "--centres", "16", "--out", str(tmp_path / "p")]) == 0
     capsys.readouterr()
     for plan, needle in ((tmp_path / "p" / "plan.json", "no mesh"), (tmp_path / "none.json", "does not exist")):

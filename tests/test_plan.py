@@ -199,7 +199,8 @@ def test_plan_refuses_bad_clouds(capsys, tmp_path):
     }
     for name, array in cases.items():
         np.save(tmp_path / name, array)
-        code = main(["plan", "--cloud", str(tmp_path / name), "--out", str(tmp_path / "o"), "--model", "rigid"])
+        code = main(["plan", "--cloud", str(tmp_path / name), "--segmented", "--out", str(tmp_path / "o"),
+                     "--model", "rigid"])
         err = capsys.readouterr().err
         assert code == 2 and len(err.strip().splitlines()) == 1, (name, err)
     assert not (tmp_path / "o").exists()

@@ -240,10 +240,17 @@ def cmd_plan(args) -> int:
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise SpongeError(f"--out {args.out!r} is a file; give a folder for plan.json, plan.png and plan.html")
-    if args.cloud is not None:
+    camera = _floats(args.camera_pos, 3, "--camera-pos") if args.camera_pos else None
+    if args.cloud is not None and args.segmented:
         from sponge.perception.cloud_io import load_cloud
 
-        cloud, source = load_cloud(args.cloud, args.up_axis, n_points=_points(args.points))
+        cloud, source = load_cloud(args.cloud, args.up_axis, camera, n_points=_points(args.points))
+        name = Path(args.cloud).stem
+    elif args.cloud is not None:
+        from sponge.perception.scan import load_scan
+
+        crop = _floats(args.crop, 6, "--crop") if args.crop else None
+        cloud, source = load_scan(args.cloud, camera or (0.0, 0.0, 0.0), crop, n_points=_points(args.points))
         name = Path(args.cloud).stem
     else:
         from sponge.geometry.mesh_io import resolve_dish
@@ -415,7 +422,12 @@ def build_parser() -> argparse.ArgumentParser:
 
     pl = sub.add_parser("plan", help="plan presses that cover a dish, and their order")
     pl.add_argument("--dish", help="bowl, plate, pan, square, or a mesh file (OBJ/STL/PLY)")
-    pl.add_argument("--cloud", help="a point cloud of the dish instead (.npy/.xyz/.ply/.pcd, metres)")
+    pl.add_argument("--cloud", help="a depth scan of the dish on its table instead (.npy/.xyz/.ply/.pcd, metres)")
+    pl.add_argument("--camera-pos", help="X,Y,Z: the sensor's position in the scan's frame (default 0,0,0: "
+                    "the sensor's own frame)")
+    pl.add_argument("--crop", help="XMIN,YMIN,ZMIN,XMAX,YMAX,ZMAX: keep only this box of the scan (m)")
+    pl.add_argument("--segmented", action="store_true", help="the --cloud holds the dish alone, Z up: no "
+                    "table to remove (the camera is then above it unless --camera-pos says otherwise)")
     pl.add_argument("--up-axis", default="z", choices=["x", "y", "z"], help="up axis of a mesh or cloud file")
     pl.add_argument("--place", help="YAW,X,Y,Z: turn the dish by YAW degrees about the vertical and shift it (m)")
     pl.add_argument("--model", default="default", help="default (bundled), rigid, or a model folder")

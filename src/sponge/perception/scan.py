@@ -1,0 +1,135 @@
+"""From a raw depth scan of a scene to the dish's point cloud, in a frame standing on the table.
+
+Steps (Open3D): drop non-finite points, optionally crop, thin to a voxel grid, find the table as the
+largest plane (RANSAC), keep what stands above it, remove statistical outliers, keep the largest
+cluster (DBSCAN), and express it in the *table frame*: origin on the table under the dish, Z along
+the table's normal toward the camera, X along the sensor's x axis laid on the table. Normals are
+estimated and oriented toward the camera, and the cloud is thinned to N points.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from sponge.exceptions import InputError
+from sponge.perception.camera import PointCloud
+from sponge.perception.cloud_io import cloud_from_points
+
+
+@dataclasses.dataclass(frozen=True)
+class ScanSpec:
+    """Segmentation settings (metres).
+
+    Attributes:
+        voxel: Grid of the first thinning.
+        plane_distance: RANSAC inlier distance of the table plane.
+        min_height: Points closer than this above the table belong to it.
+        outlier_neighbours, outlier_std: Statistical outlier removal.
+        cluster_eps, min_cluster_points: DBSCAN.
+        crop: (xmin, ymin, zmin, xmax, ymax, zmax) box in the scan's frame, applied first.
+    """
+
+    voxel: float = 0.002
+    plane_distance: float = 0.004
+    min_height: float = 0.005
+    outlier_neighbours: int = 20
+    outlier_std: float = 2.0
+    cluster_eps: float = 0.012
+    min_cluster_points: int = 30
+    crop: tuple | None = None
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class SegmentedScan:
+    """The dish cut out of a scan.
+
+    Attributes:
+        cloud: The dish's cloud in the table frame.
+        scan_to_table: (4, 4) transform from the scan's frame to the table frame.
+        table_points, dish_points, removed_points: How many points each step kept or dropped.
+    """
+
+    cloud: PointCloud
+    scan_to_table: np.ndarray
+    counts: dict
+
+
+def segment_scan(points: np.ndarray, camera_position=(0.0, 0.0, 0.0), n_points: int = 2048,
+                 spec: ScanSpec = ScanSpec(), seed: int = 0) -> SegmentedScan:
+    """Cut the dish out of a scene scan (see the module docstring). ``camera_position`` in the scan frame."""
+    import open3d as o3d
+
+    points = np.asarray(points, dtype=float)
+    counts = {"scan": len(points)}
+    points = points[np.all(np.isfinite(points), axis=1)]
+    if spec.crop is not None:
+        lo, hi = np.asarray(spec.crop[:3]), np.asarray(spec.crop[3:])
+        points = points[np.all((points >= lo) & (points <= hi), axis=1)]
+    if len(points) < 100:
+        raise InputError(f"the scan has {len(points)} usable points (after the crop); it needs a few thousand")
+    if np.max(points.max(axis=0) - points.min(axis=0)) > 20:
+        raise InputError("the scan spans more than 20 units: probably millimetres; scale it by 0.001")
+    o3d.utility.random.seed(seed)
+    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points)).voxel_down_sample(spec.voxel)
+    counts["voxels"] = len(cloud.points)
+    plane, inliers = cloud.segment_plane(spec.plane_distance, 3, 1000)
+    normal, offset = np.asarray(plane[:3]), float(plane[3])
+    scale = np.linalg.norm(normal)
+    normal, offset = normal / scale, offset / scale
+    camera = np.asarray(camera_position, dtype=float)
+    if normal @ camera + offset < 0:  # the table's normal points toward the camera
+        normal, offset = -normal, -offset
+    counts["table"] = len(inliers)
+    if len(inliers) < 0.1 * len(cloud.points):
+        raise InputError("no table plane found in the scan (the largest plane holds under 10% of the points); "
+                         "crop the scan to the table and the dish (--crop)")
+    xyz = np.asarray(cloud.points)
+    height = xyz @ normal + offset
+    above = cloud.select_by_index(np.flatnonzero(height > spec.min_height).tolist())
+    if len(above.points) < spec.min_cluster_points:
+        raise InputError("nothing stands on the table in the scan: no dish found")
+    above, _ = above.remove_statistical_outlier(spec.outlier_neighbours, spec.outlier_std)
+    labels = np.asarray(above.cluster_dbscan(spec.cluster_eps, spec.min_cluster_points))
+    if labels.size == 0 or labels.max() < 0:
+        raise InputError("no dish found on the table: no cluster of points stands on it")
+    biggest = np.bincount(labels[labels >= 0]).argmax()
+    dish = np.asarray(above.points)[labels == biggest]
+    counts["dish"] = len(dish)
+    scan_to_table = table_frame(normal, offset, dish)
+    in_table = dish @ scan_to_table[:3, :3].T + scan_to_table[:3, 3]
+    eye = scan_to_table[:3, :3] @ camera + scan_to_table[:3, 3]
+    return SegmentedScan(cloud_from_points(in_table, None, eye, n_points), scan_to_table, counts)
+
+
+def table_frame(normal: np.ndarray, offset: float, dish: np.ndarray) -> np.ndarray:
+    """(4, 4) scan -> table transform: Z = ``normal``, origin on the plane under the dish's centroid."""
+    z = normal
+    x = np.array([1.0, 0.0, 0.0]) - z * z[0]
+    if np.linalg.norm(x) < 1e-6:
+        x = np.array([0.0, 1.0, 0.0]) - z * z[1]
+    x /= np.linalg.norm(x)
+    y = np.cross(z, x)
+    rotation = np.stack([x, y, z])  # rows: table axes in the scan frame
+    centre = dish.mean(axis=0)
+    origin = centre - (centre @ z + offset) * z
+    transform = np.eye(4)
+    transform[:3, :3] = rotation
+    transform[:3, 3] = -rotation @ origin
+    return transform
+
+
+def load_scan(path, camera_position=(0.0, 0.0, 0.0), crop=None, n_points: int = 2048) -> tuple[PointCloud, dict]:
+    """The dish's cloud from a scene scan file (any format ``read_points`` takes), and its ``source``."""
+    import hashlib
+    from pathlib import Path
+
+    from sponge.perception.cloud_io import read_points
+
+    points, _ = read_points(path)  # a scene's normals are re-estimated on the dish alone
+    segmented = segment_scan(points, camera_position, n_points, ScanSpec(crop=None if crop is None else tuple(crop)))
+    source = {"cloud_path": str(Path(path).resolve()), "sha256": hashlib.sha256(Path(path).read_bytes()).hexdigest(),
+              "scan_to_dish": np.round(segmented.scan_to_table, 9).tolist(),
+              "camera_position": [float(v) for v in camera_position], "segmentation": segmented.counts}
+    return segmented.cloud, source

@@ -1,0 +1,64 @@
+
+import numpy as np
+import pytest
+import trimesh
+
+from sponge.cli import main
+from sponge.geometry.dishes import make_dish
+from sponge.perception.scan import segment_scan
+from sponge.perception.synthetic import render_scan
+from sponge.plan.plan_file import read_plan
+
+
+@pytest.fixture(scope="module")
+def bowl_scan():
+    dish = make_dish("bowl")
+    points, pose = render_scan(dish, eye=(0.15, -0.3, 0.5), noise=0.001, outliers=0.02, seed=1)
+    return dish, points, pose
+
+
+def test_segmented_scan_is_the_dish_standing_on_the_table(bowl_scan):
+    dish, points, pose = bowl_scan
+    seg = segment_scan(points)
+    cloud = seg.cloud
+    assert len(cloud) == 2048
+    # Back to the world: the kept points lie on the bowl (2 % outliers and 1 mm noise were added).
+    table_to_scan = np.linalg.inv(seg.scan_to_table)
+    world = (cloud.points @ table_to_scan[:3, :3].T + table_to_scan[:3, 3]) @ pose[:3, :3].T + pose[:3, 3]
+    distance = np.abs(trimesh.proximity.ProximityQuery(dish.mesh).signed_distance(world))
+    assert np.percentile(distance, 95) < 0.003
+    # The table frame stands on the table, Z up: heights from the rim down to the foot of the bowl.
+    assert cloud.points[:, 2].min() > -0.003 and np.percentile(cloud.points[:, 2], 99.5) == pytest.approx(0.054, abs=0.004)
+    assert np.linalg.norm(cloud.points[:, :2].mean(axis=0)) < 0.03
+    assert np.all(np.sum(cloud.normals * (cloud.camera_position - cloud.points), axis=1) > 0)  # toward the camera
+    assert seg.counts["table"] > seg.counts["dish"] > 1000
+
+
+def test_plan_from_a_scan_covers_the_dish(tmp_path, bowl_scan):
+    import open3d as o3d
+
+    _, points, _ = bowl_scan
+    scan = tmp_path / "scan.pcd"
+    o3d.io.write_point_cloud(str(scan), o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points)))
+    out = tmp_path / "plan"
+    code = main(["plan", "--cloud", str(scan), "--centres", "48", "--target", "0.95", "--out", str(out), "--json"])
+    assert code == 0
+    record = read_plan(out / "plan.json")
+    assert record["summary"]["predicted_coverage"] >= 0.95
+    assert np.asarray(record["dish"]["source"]["scan_to_dish"]).shape == (4, 4)
+    assert record["dish"]["source"]["segmentation"]["dish"] > 1000
+
+
+def test_scans_without_a_dish_are_refused(capsys, tmp_path):
+    rng = np.random.default_rng(0)
+    table = np.c_[rng.uniform(-0.3, 0.3, (20000, 2)), 0.5 + rng.normal(0, 0.0005, 20000)]
+    fog = rng.uniform(-0.3, 0.3, (20000, 3))
+    for name, points, needle in (("table.npy", table, "no dish"), ("fog.npy", fog, "no table plane"),
+                                 ("tiny.npy", table[:50], "usable points")):
+        np.save(tmp_path / name, points)
+        assert main(["plan", "--cloud", str(tmp_path / name), "--out", str(tmp_path / "o")]) == 2
+        err = capsys.readouterr().err
+        assert needle in err and len(err.strip().splitlines()) == 1, (name, err)
+    assert not (tmp_path / "o").exists()
+    assert main(["plan", "--cloud", str(tmp_path / "table.npy"), "--crop", "1,2,3", "--out", str(tmp_path / "o")]) == 2
+    assert "--crop" in capsys.readouterr().err
