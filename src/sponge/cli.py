@@ -363,6 +363,30 @@ def cmd_image_coverage(args) -> int:
     return 0
 
 
+def cmd_export(args) -> int:
+    from sponge.plan.plan_file import read_plan
+    from sponge.robot.export import export_plan, parse_pose, write_trajectory
+    from sponge.robot.panda import Panda
+
+    if args.robot != "panda":
+        raise SpongeError(f"unknown --robot {args.robot!r}; supported: panda")
+    record = read_plan(args.plan)
+    pose = parse_pose(args.object_pose)
+    trajectory = export_plan(record, pose, Panda(tool_offset=_positive(args.tool_offset, "--tool-offset", "m")))
+    summary = trajectory["summary"]
+    if summary["waypoints"] and not summary["reachable"]:
+        raise SpongeError(f"none of the {summary['waypoints']} waypoints is reachable by the Panda with the object "
+                          "at --object-pose; place the object within about 0.3-0.8 m of the robot's base")
+    write_trajectory(args.out, trajectory)
+    if args.json:
+        print(json.dumps(summary | {"out": args.out}))
+        return 0
+    print(f"{summary['reachable']} of {summary['waypoints']} waypoints reachable ({summary['yaw_flipped']} with the "
+          f"sponge turned half a turn), unreachable: {summary['unreachable_orders'] or 'none'}")
+    print(f"wrote {args.out}/trajectory.json and {args.out}/joints.csv")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="sponge", description="Deformation-aware coverage planning with a soft sponge.")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -478,6 +502,17 @@ def build_parser() -> argparse.ArgumentParser:
     ic.add_argument("--min-value", type=float, default=0.15, help="default 0.15")
     ic.add_argument("--json", action="store_true")
     ic.set_defaults(func=cmd_image_coverage)
+
+    ex = sub.add_parser("export", help="the plan as robot poses and joint angles (Franka Panda)")
+    ex.add_argument("--plan", required=True, help="plan.json written by 'sponge plan'")
+    ex.add_argument("--robot", default="panda", help="panda (the Franka Emika Panda)")
+    ex.add_argument("--object-pose", required=True,
+                    help="the plan's frame in the robot's base frame: x,y,z,qx,qy,qz,qw, or a file with a 4x4 matrix")
+    ex.add_argument("--tool-offset", type=float, default=0.018,
+                    help="hand TCP to the sponge's pressing face along the TCP z (m, default 0.018)")
+    ex.add_argument("--out", required=True, help="folder for trajectory.json and joints.csv")
+    ex.add_argument("--json", action="store_true")
+    ex.set_defaults(func=cmd_export)
 
     d = sub.add_parser("dataset", help="inspect a contact dataset")
     dsub = d.add_subparsers(dest="dataset_command", required=True, parser_class=_Parser)

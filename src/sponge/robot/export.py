@@ -1,0 +1,138 @@
+"""A plan in the robot's base frame: approach, press and retreat poses and the joint angles for each.
+
+Tool convention on the robot: the hand's TCP frame has z pointing out of the hand toward the dish
+(the approach direction, -normal), x along the sponge's long side; so the TCP rotation is the plan's
+tool rotation turned half a turn about its x axis.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from sponge.exceptions import InputError
+from sponge.plan.plan_file import write_json
+from sponge.robot.panda import READY, Panda
+from sponge.sim.frames import tool_rotation
+
+PHASES = ("approach", "press", "retreat")
+FLIP_X = np.diag([1.0, -1.0, -1.0])
+
+
+def parse_pose(text: str) -> np.ndarray:
+    """(4, 4) rigid transform from "x,y,z,qx,qy,qz,qw" or from a file holding a 4x4 matrix (.npy/.txt/.json)."""
+    path = Path(text)
+    if path.is_file():
+        try:
+            if path.suffix == ".npy":
+                matrix = np.load(path, allow_pickle=False)
+            elif path.suffix == ".json":
+                loaded = json.loads(path.read_text())
+                matrix = loaded["matrix"] if isinstance(loaded, dict) else loaded
+            else:
+                matrix = np.loadtxt(path)
+            matrix = np.asarray(matrix, dtype=float)
+        except (ValueError, KeyError, TypeError, OSError) as exc:
+            raise InputError(f"could not read a 4x4 matrix from {text!r}: {exc}".splitlines()[0]) from None
+        if matrix.shape != (4, 4):
+            raise InputError(f"the pose file {text!r} holds a {matrix.shape} array; it needs a 4x4 matrix")
+        return check_rigid(matrix)
+    try:
+        values = [float(v) for v in text.split(",")]
+    except ValueError:
+        values = []
+    if len(values) != 7 or not np.all(np.isfinite(values)):
+        raise InputError(f"--object-pose must be x,y,z,qx,qy,qz,qw or a 4x4 matrix file, got {text!r}")
+    quaternion = np.asarray(values[3:])
+    if abs(np.linalg.norm(quaternion) - 1) > 1e-3:
+        raise InputError(f"the quaternion in --object-pose has norm {np.linalg.norm(quaternion):.4f}; "
+                         "a rotation needs a unit quaternion")
+    matrix = np.eye(4)
+    matrix[:3, :3] = Rotation.from_quat(quaternion).as_matrix()
+    matrix[:3, 3] = values[:3]
+    return matrix
+
+
+def check_rigid(matrix: np.ndarray) -> np.ndarray:
+    rotation = matrix[:3, :3]
+    if not np.all(np.isfinite(matrix)) or not np.allclose(matrix[3], [0, 0, 0, 1], atol=1e-9):
+        raise InputError("the object pose is not a rigid transform (its last row must be 0 0 0 1)")
+    if not np.allclose(rotation.T @ rotation, np.eye(3), atol=1e-5) or np.linalg.det(rotation) < 0:
+        raise InputError("the object pose is not a rigid transform: its rotation is not orthonormal with "
+                         "determinant +1 (no scaling, shearing or mirroring)")
+    return matrix
+
+
+def tcp_pose(object_pose: np.ndarray, position, normal, yaw: float, lift: float) -> np.ndarray:
+    """(4, 4) base-frame pose of the sponge's face ``lift`` metres above a press point along its normal."""
+    pose = np.eye(4)
+    pose[:3, :3] = tool_rotation(normal, yaw) @ FLIP_X
+    pose[:3, 3] = np.asarray(position) + lift * np.asarray(normal)
+    return object_pose @ pose
+
+
+def _pose_record(pose: np.ndarray) -> dict:
+    return {"position": np.round(pose[:3, 3], 6).tolist(),
+            "quaternion": np.round(Rotation.from_matrix(pose[:3, :3]).as_quat(), 8).tolist()}
+
+
+def export_plan(record: dict, object_pose: np.ndarray, panda: Panda | None = None) -> dict:
+    """Base-frame poses and joint angles of every waypoint of a plan record; half-turned where needed."""
+    panda = panda or Panda()
+    approach, retreat = record.get("approach_offset_m", 0.05), record.get("retreat_offset_m", 0.05)
+    lifts = {"approach": approach, "press": 0.0, "retreat": retreat}
+    previous = READY
+    waypoints = []
+    for w in record["waypoints"]:
+        entry = {"order": w["order"], "cloud_index": w["cloud_index"], "reachable": False, "yaw_flipped": False}
+        for flipped in (False, True):  # the sponge is symmetric: the same press turned half a turn
+            yaw = np.radians(w["yaw_deg"]) + (np.pi if flipped else 0.0)
+            phases, q = {}, previous
+            for phase in PHASES:
+                pose = tcp_pose(object_pose, w["position"], w["normal"], yaw, lifts[phase])
+                q = panda.inverse(pose, panda.guesses(q, seed=w["order"]))
+                if q is None:
+                    break
+                phases[phase] = {**_pose_record(pose), "joints": np.round(q, 6).tolist()}
+            if len(phases) == len(PHASES):
+                entry.update(reachable=True, yaw_flipped=flipped, yaw_deg=float(np.degrees(yaw)), phases=phases)
+                previous = np.asarray(phases["retreat"]["joints"])
+                break
+        if not entry["reachable"]:
+            entry["phases"] = {p: _pose_record(tcp_pose(object_pose, w["position"], w["normal"],
+                                                       np.radians(w["yaw_deg"]), lifts[p])) for p in PHASES}
+        waypoints.append(entry)
+    reachable = [w for w in waypoints if w["reachable"]]
+    summary = {"waypoints": len(waypoints), "reachable": len(reachable),
+               "unreachable": len(waypoints) - len(reachable),
+               "yaw_flipped": sum(w["yaw_flipped"] for w in reachable),
+               "unreachable_orders": [w["order"] for w in waypoints if not w["reachable"]]}
+    return {"schema": "sponge.trajectory/1", "robot": "panda", "object_pose": np.round(object_pose, 9).tolist(),
+            "start_joints": READY.tolist(), "press_force_n": record["press"]["force"], "summary": summary,
+            "waypoints": waypoints}
+
+
+def write_trajectory(out: str | Path, trajectory: dict) -> None:
+    """``trajectory.json`` and ``joints.csv`` (the reachable phases in order, from the ready pose)."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    write_json(out / "trajectory.json", trajectory)
+    tmp = out / ".joints.csv.tmp"
+    with open(tmp, "w", newline="") as f:
+        writer = csv.writer(f)
+        writer.writerow(["step", "waypoint", "phase", *[f"q{i + 1}" for i in range(7)], "x", "y", "z",
+                         "qx", "qy", "qz", "qw"])
+        writer.writerow([0, "", "start", *trajectory["start_joints"], *[""] * 7])
+        step = 1
+        for w in trajectory["waypoints"]:
+            if not w["reachable"]:
+                continue
+            for phase in PHASES:
+                p = w["phases"][phase]
+                writer.writerow([step, w["order"], phase, *p["joints"], *p["position"], *p["quaternion"]])
+                step += 1
+    tmp.replace(out / "joints.csv")

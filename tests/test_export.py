@@ -1,0 +1,97 @@
+import csv
+import json
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from sponge.cli import main
+from sponge.exceptions import InputError
+from sponge.robot.export import export_plan, parse_pose, tcp_pose
+from sponge.robot.panda import Panda
+
+
+@pytest.fixture(scope="module")
+def panda():
+    return Panda()
+
+
+@pytest.fixture(scope="module")
+def plate_plan(tmp_path_factory):
+    out = tmp_path_factory.mktemp("export") / "plan"
+    assert main(["plan", "--dish", "plate", "--points", "1024", "--centres", "24", "--model", "rigid",
+                 "--planner", "greedy", "--target", "0.8", "--out", str(out)]) == 0
+    return out / "plan.json"
+
+
+def test_pose_parsing_accepts_rigid_transforms_only(tmp_path):
+    pose = parse_pose("0.5,0.1,0.2,0,0,0.7071068,0.7071068")
+    assert np.allclose(pose[:3, :3], Rotation.from_euler("z", 90, degrees=True).as_matrix(), atol=1e-6)
+    assert np.allclose(pose[:3, 3], [0.5, 0.1, 0.2])
+    np.save(tmp_path / "pose.npy", pose)
+    assert np.allclose(parse_pose(str(tmp_path / "pose.npy")), pose)
+    (tmp_path / "pose.json").write_text(json.dumps({"matrix": pose.tolist()}))
+    assert np.allclose(parse_pose(str(tmp_path / "pose.json")), pose)
+    for bad, needle in ((np.diag([2.0, 1, 1, 1]), "orthonormal"), (np.diag([1.0, 1, -1, 1]), "orthonormal"),
+                        (np.ones((4, 4)), "last row")):
+        np.savetxt(tmp_path / "bad.txt", bad)
+        with pytest.raises(InputError, match=needle):
+            parse_pose(str(tmp_path / "bad.txt"))
+    with pytest.raises(InputError, match="unit quaternion"):
+        parse_pose("0,0,0,0,0,0,2")
+    with pytest.raises(InputError, match="x,y,z,qx"):
+        parse_pose("1,2,3")
+
+
+def test_export_poses_are_reached_within_the_joint_limits(tmp_path, plate_plan, panda):
+    out = tmp_path / "robot"
+    assert main(["export", "--plan", str(plate_plan), "--object-pose", "0.5,0,0.02,0,0,0,1", "--out", str(out),
+                 "--json"]) == 0
+    trajectory = json.loads((out / "trajectory.json").read_text())
+    record = json.loads(plate_plan.read_text())
+    summary = trajectory["summary"]
+    assert summary["waypoints"] == len(record["waypoints"]) and summary["reachable"] >= summary["waypoints"] - 2
+    for w, planned in zip(trajectory["waypoints"], record["waypoints"]):
+        if not w["reachable"]:
+            continue
+        for phase, lift in (("approach", 0.05), ("press", 0.0), ("retreat", 0.05)):
+            q = np.asarray(w["phases"][phase]["joints"])
+            assert np.all(q >= panda.lower[:7] - 1e-9) and np.all(q <= panda.upper[:7] + 1e-9)
+            reached = panda.forward(q)
+            assert np.allclose(reached[:3, 3], w["phases"][phase]["position"], atol=2e-4)
+            expected = np.asarray(planned["position"]) + lift * np.asarray(planned["normal"]) + [0.5, 0, 0.02]
+            assert np.allclose(reached[:3, 3], expected, atol=2e-4)
+            assert np.allclose(reached[:3, 2], -np.asarray(planned["normal"]), atol=2e-3)  # pushes along -normal
+    rows = list(csv.reader(open(out / "joints.csv")))
+    assert rows[1][2] == "start" and len(rows) == 2 + 3 * summary["reachable"]
+
+
+def test_a_waypoint_out_of_reach_is_tried_half_turned_and_otherwise_reported(panda):
+    # 35 cm in front of the base on a wall facing the robot, yaw 30 deg: the wrist runs out of range;
+    # the same press with the sponge turned half a turn (210 deg) is reachable. 70 cm out on a wall
+    # facing away, no yaw is.
+    def waypoint(order, position, normal, yaw):
+        return {"order": order, "cloud_index": order, "position": position, "normal": normal, "yaw_deg": yaw}
+
+    wall = [-0.5, 0.0, 0.866]
+    record = {"press": {"force": 5.0}, "waypoints": [waypoint(0, [0.35, 0, 0.05], wall, 30.0),
+                                                     waypoint(1, [0.7, 0, 0.05], [0.5, 0, 0.866], 0.0)]}
+    trajectory = export_plan(record, np.eye(4), panda)
+    turned, far = trajectory["waypoints"]
+    assert turned["reachable"] and turned["yaw_flipped"] and turned["yaw_deg"] == pytest.approx(210.0)
+    press = panda.forward(turned["phases"]["press"]["joints"])
+    assert np.allclose(press, tcp_pose(np.eye(4), [0.35, 0, 0.05], wall, np.radians(210.0), 0.0), atol=1e-3)
+    assert not far["reachable"] and "joints" not in far["phases"]["press"]
+    assert trajectory["summary"] == {"waypoints": 2, "reachable": 1, "unreachable": 1, "yaw_flipped": 1,
+                                     "unreachable_orders": [1]}
+
+
+def test_export_refuses_unreachable_everything_and_bad_poses(capsys, tmp_path, plate_plan):
+    out = tmp_path / "far"
+    assert main(["export", "--plan", str(plate_plan), "--object-pose", "3,0,0,0,0,0,1", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "none of the" in err and len(err.strip().splitlines()) == 1 and not out.exists()
+    assert main(["export", "--plan", str(plate_plan), "--object-pose", "0.5,0,0,0,0,0,0", "--out", str(out)]) == 2
+    assert "unit quaternion" in capsys.readouterr().err
+    assert main(["export", "--plan", str(plate_plan), "--robot", "ur5", "--object-pose", "0.5,0,0,0,0,0,1",
+                 "--out", str(out)]) == 2
