@@ -31,7 +31,7 @@ class SlideResult:
     Attributes:
         swept: (N,) bool cloud points touched on the way (the arrival's contact not included).
         arrival: The press at the next waypoint, settled at the end of the slide.
-        failure: Why the slide stopped early ("" when it reached the waypoint).
+        failure: Why the slide stopped early or was not made ("" when it reached the waypoint).
         length: Length of the surface path (m).
     """
 
@@ -71,17 +71,29 @@ def surface_path(cloud: PointCloud, start: int, end: int, spacing: float, neighb
 
 def slide(scene: PressScene, cloud: PointCloud, start: int, start_yaw: float, end: int, end_yaw: float,
           spec: PressSpec = PressSpec(), rule: LabelRule = LabelRule(), speed: float = 0.05,
-          label_spacing: float = 0.002) -> SlideResult:
+          label_spacing: float = 0.002, max_bend_deg: float = 45.0) -> SlideResult:
     """Slide from the press at (start, start_yaw), which ``scene`` holds settled, to (end, end_yaw).
+
+    A path that bends the tool by more than ``max_bend_deg`` within a centimetre (over a rim or an
+    edge) is not slid: the tool lifts off and presses afresh, as a robot would.
 
     Args:
         speed: Tool speed over the surface (m/s).
         label_spacing: Contact is labelled every this many metres of path.
     """
+    from sponge.sim.press import press
+
     began = time.perf_counter()
     m, d = scene.model, scene.data
     dt = m.opt.timestep
     points, normals = surface_path(cloud, start, end, speed * dt)
+    length = float(np.linalg.norm(np.diff(points, axis=0), axis=1).sum())
+    span = max(1, int(round(0.01 / (speed * dt))))
+    bend = np.degrees(np.arccos(np.clip(np.sum(normals[span:] * normals[:-span], axis=1), -1, 1)))
+    if len(bend) and bend.max() > max_bend_deg:
+        arrival = press(scene, cloud, end, end_yaw, spec, rule)
+        return SlideResult(np.zeros(len(cloud), dtype=bool), arrival,
+                           f"lifted: the path bends {bend.max():.0f} deg within 1 cm", length)
     turn = (end_yaw - start_yaw + np.pi / 2) % np.pi - np.pi / 2  # the short way, modulo a half turn
     yaws = start_yaw + turn * np.linspace(0.0, 1.0, len(points))
     label_every = max(1, int(round(label_spacing / (speed * dt))))
@@ -99,10 +111,7 @@ def slide(scene: PressScene, cloud: PointCloud, start: int, start_yaw: float, en
             contact, _, _, penetration = current_contact(scene, cloud, dish_rotation, dish_translation, rule)
             if penetration <= spec.max_penetration:
                 swept |= contact
-    length = float(np.linalg.norm(np.diff(points, axis=0), axis=1).sum())
     if failure:  # start the next press afresh, as a robot would after lifting off
-        from sponge.sim.press import press
-
         arrival = press(scene, cloud, end, end_yaw, spec, rule)
         return SlideResult(swept, arrival, f"slide stopped: {failure}", length)
     outcome, net, steps = settle(scene, spec, touched=True)
