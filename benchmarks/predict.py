@@ -16,7 +16,7 @@ import numpy as np
 import torch
 
 from sponge.geometry.dishes import make_dish
-from sponge.model.nets import LearnedContact, NetConfig, build_net, load_model
+from sponge.model.nets import LearnedContact, NetConfig, build_net, load_model, native_bf16
 from sponge.model.rigid import RigidFootprint
 from sponge.perception.camera import capture
 
@@ -47,12 +47,16 @@ def main():
         local = LearnedContact(build_net(NetConfig(arch="local")), NetConfig(arch="local"))
     paper = LearnedContact(build_net(NetConfig(arch="paper")), NetConfig(arch="paper"))
     print(f"# predict benchmark: built-in bowl, {len(cloud)} points, {args.maps} maps, "
-          f"torch {torch.__version__}, {torch.get_num_threads()} threads")
+          f"torch {torch.__version__}, {torch.get_num_threads()} threads, native bf16: {native_bf16()}")
     rates = {}
-    for name, model in (("local", local), ("paper", paper), ("rigid", RigidFootprint())):
-        rates[name] = maps_per_second(model, cloud, indices, yaws, args.repeats)
-        print(f"{name}: {rates[name]:.0f} maps/s")
-    print(f"local / paper: {rates['local'] / rates['paper']:.1f}x")
+    for precision in ("fp32", "bf16"):
+        for name, model in (("local", local), ("paper", paper)):
+            model.bf16 = precision == "bf16"
+            rates[name, precision] = maps_per_second(model, cloud, indices, yaws, args.repeats)
+            print(f"{name} {precision}: {rates[name, precision]:.0f} maps/s")
+        print(f"local / paper ({precision}): {rates['local', precision] / rates['paper', precision]:.1f}x")
+    print(f"rigid: {maps_per_second(RigidFootprint(), cloud, indices, yaws, args.repeats):.0f} maps/s")
+    print(f"local bf16 / fp32: {rates['local', 'bf16'] / rates['local', 'fp32']:.2f}x")
 
 
 if __name__ == "__main__":

@@ -338,7 +338,7 @@ def cmd_benchmark(args) -> int:
         spec = BenchmarkSpec(dishes=names(args.dishes), up_axis=args.up_axis, placements=args.placements,
                              planners=names(args.planners), models=names(args.models), target=_target(args.target),
                              centres=args.centres, seed=args.seed, paper_model=args.paper_model,
-                             confidence=args.confidence)
+                             confidence=args.confidence, slide=args.slide)
     rows = run_benchmark(spec, args.out, log=(lambda text: None) if args.json else print)
     outputs = save_outputs(rows, args.out)
     if args.json:
@@ -462,7 +462,7 @@ def build_parser() -> argparse.ArgumentParser:
                     "(default: the model's threshold; higher = more presses, fewer missed points)")
     pl.add_argument("--yaws", default="-45,0,45,90", help="candidate yaws in degrees (default -45,0,45,90)")
     pl.add_argument("--start", help="X,Y,Z: the tool's start position (m), where the tour begins")
-    pl.add_argument("--time-limit", type=float, default=1.0, help="seconds for the integer program (default 1)")
+    pl.add_argument("--time-limit", type=float, default=0.5, help="seconds for the integer program (default 0.5)")
     pl.add_argument("--force", type=float, default=5.0, help="press force in newtons (default 5)")
     pl.add_argument("--points", type=int, default=2048, help="points in the cloud (default 2048)")
     pl.add_argument("--seed", type=int, default=0)
@@ -488,6 +488,7 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--centres", type=int, default=128, help="candidate points per plan (default 128)")
     b.add_argument("--confidence", type=float, help="probability at which a point counts as covered (learned models)")
     b.add_argument("--seed", type=int, default=0)
+    b.add_argument("--slide", action="store_true", help="execute with the sponge sliding between waypoints")
     b.add_argument("--quick", action="store_true", help="a small version (one plate placement) for tests")
     b.add_argument("--out", required=True, help="folder for results.json, table.md and the plot (resumes)")
     b.add_argument("--json", action="store_true", help="print one JSON object")

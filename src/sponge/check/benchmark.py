@@ -41,6 +41,7 @@ class BenchmarkSpec:
         centres: Candidate points for the learned and rigid models; ``oracle_centres`` for the oracle,
             whose every candidate is a simulated press.
         points: Cloud size.
+        slide: Execute with the sponge sliding between waypoints (``execute(slide=True)``).
     """
 
     dishes: tuple[str, ...] = ("bowl", "plate", "pan", "square")
@@ -56,6 +57,7 @@ class BenchmarkSpec:
     n_sets: int = 50
     seed: int = 0
     paper_model: str | None = None
+    slide: bool = False
 
     def __post_init__(self):
         for p in self.planners:
@@ -130,7 +132,7 @@ def run_benchmark(spec: BenchmarkSpec, out: str | Path, log=print) -> list[dict]
                 except InputError:  # the target is out of reach: cover every reachable point
                     settings = dataclasses.replace(settings, target=None)
                     plan = plan_coverage(cloud, model, settings)
-                run = execute(dish, cloud, plan.indices, plan.yaws)
+                run = execute(dish, cloud, plan.indices, plan.yaws, slide=spec.slide)
                 row = dict(dish=base.name, placement=k, model=model_name, planner=planner, waypoints=len(plan),
                            lower_bound=plan.lower_bound, predicted_coverage=round(plan.coverage, 5),
                            coverage=round(run.coverage, 5), failed_presses=int((~run.converged).sum()),

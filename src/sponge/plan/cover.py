@@ -75,7 +75,7 @@ def greedy_cover(matrix: np.ndarray, target: float = 1.0) -> Cover:
     return Cover(np.array(rows, dtype=int), covered, None, False, time.perf_counter() - began)
 
 
-def ilp_cover(matrix: np.ndarray, target: float = 1.0, time_limit: float = 1.0) -> Cover:
+def ilp_cover(matrix: np.ndarray, target: float = 1.0, time_limit: float = 0.5) -> Cover:
     """Minimum set cover as an integer program (HiGHS), time-limited, started from the greedy cover.
 
     Full cover: min sum x  s.t.  A^T x >= 1 on every point.  Partial (``target`` < 1): a 0/1 variable

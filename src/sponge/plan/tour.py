@@ -49,7 +49,7 @@ def two_opt(positions: np.ndarray, start=None, order=None) -> np.ndarray:
     return route[1:] - 1
 
 
-def routing_tour(positions: np.ndarray, start=None, time_limit: float = 0.3) -> np.ndarray:
+def routing_tour(positions: np.ndarray, start=None, time_limit: float = 0.2) -> np.ndarray:
     """Open path by OR-Tools routing (guided local search, time-limited), polished by 2-opt."""
     from ortools.constraint_solver import pywrapcp, routing_enums_pb2
 
