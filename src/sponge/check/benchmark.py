@@ -106,7 +106,8 @@ def run_benchmark(spec: BenchmarkSpec, out: str | Path, log=print) -> list[dict]
             saved = json.loads(results_path.read_text())
         except ValueError:
             raise InputError(f"{results_path} is not readable JSON; move it away to start over") from None
-        if saved.get("spec") != spec.key():
+        # Settings added since a file was written take their defaults.
+        if {**BenchmarkSpec().key(), **saved.get("spec", {})} != spec.key():
             raise InputError(f"{results_path} was made with other settings; use another --out or delete it")
         rows = saved["rows"]
     done = {(r["dish"], r["placement"], r["model"], r["planner"]) for r in rows}
