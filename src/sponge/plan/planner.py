@@ -122,7 +122,7 @@ def plan_coverage(cloud: PointCloud, model: ContactModel, settings: PlanSettings
 
     if settings.planner == "paper":
         presses, maps, scored = random_covers(predict, lambda i, y: fits(cloud, i, y, sponge, spec), len(cloud),
-                                   settings.target, settings.n_sets, settings.seed)
+                                              settings.target, settings.n_sets, settings.seed)
         timings["cover"] = time.perf_counter() - began
         indices = np.array([p[0] for p in presses], dtype=int)
         yaws = np.array([p[1] for p in presses], dtype=float)
