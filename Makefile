@@ -26,7 +26,7 @@ demo: $(STAMP)
 	$(BIN)/sponge plan --dish bowl --model default --planner ilp --out out/demo --json > out/demo/summary.json
 	@cat out/demo/summary.json
 	$(BIN)/sponge execute --plan out/demo/plan.json --json --png out/demo/executed.png > out/demo/executed.json
-	@python3 -c "import json; r = json.load(open('out/demo/executed.json')); print('executed in the physics: coverage', r['coverage'], 'with', r['waypoints'], 'presses,', r['failed_presses'], 'failed')"
+	@$(BIN)/python -c "import json; r = json.load(open('out/demo/executed.json')); print('executed in the physics: coverage', r['coverage'], 'with', r['waypoints'], 'presses,', r['failed_presses'], 'failed')"
 	@echo "wrote out/demo/plan.json (waypoints), plan.png (picture), plan.html (3D view), summary.json and executed.json (reports), executed.png"
 
 test: $(STAMP)
