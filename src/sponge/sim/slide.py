@@ -20,7 +20,7 @@ from scipy.spatial import cKDTree
 from sponge.perception.camera import PointCloud
 from sponge.sim.frames import tool_rotation
 from sponge.sim.labels import LabelRule
-from sponge.sim.press import PressResult, PressSpec, current_contact, finish, settle, unstable
+from sponge.sim.press import PressResult, PressSpec, current_contact, finish, press, settle, unstable
 from sponge.sim.scene import PressScene
 
 
@@ -32,7 +32,7 @@ class SlideResult:
         swept: (N,) bool cloud points touched on the way (the arrival's contact not included).
         arrival: The press at the next waypoint, settled at the end of the slide.
         failure: Why the slide stopped early or was not made ("" when it reached the waypoint).
-        length: Length of the surface path (m).
+        length: Length of the way taken (m): over the surface, or straight when lifted over an edge.
     """
 
     swept: np.ndarray
@@ -81,8 +81,6 @@ def slide(scene: PressScene, cloud: PointCloud, start: int, start_yaw: float, en
         speed: Tool speed over the surface (m/s).
         label_spacing: Contact is labelled every this many metres of path.
     """
-    from sponge.sim.press import press
-
     began = time.perf_counter()
     m, d = scene.model, scene.data
     dt = m.opt.timestep
@@ -90,10 +88,11 @@ def slide(scene: PressScene, cloud: PointCloud, start: int, start_yaw: float, en
     length = float(np.linalg.norm(np.diff(points, axis=0), axis=1).sum())
     span = max(1, int(round(0.01 / (speed * dt))))
     bend = np.degrees(np.arccos(np.clip(np.sum(normals[span:] * normals[:-span], axis=1), -1, 1)))
-    if len(bend) and bend.max() > max_bend_deg:
+    if len(bend) and bend.max() > max_bend_deg:  # through the air instead: the straight way
         arrival = press(scene, cloud, end, end_yaw, spec, rule)
         return SlideResult(np.zeros(len(cloud), dtype=bool), arrival,
-                           f"lifted: the path bends {bend.max():.0f} deg within 1 cm", length)
+                           f"lifted: the path bends {bend.max():.0f} deg within 1 cm",
+                           float(np.linalg.norm(cloud.points[end] - cloud.points[start])))
     turn = (end_yaw - start_yaw + np.pi / 2) % np.pi - np.pi / 2  # the short way, modulo a half turn
     yaws = start_yaw + turn * np.linspace(0.0, 1.0, len(points))
     label_every = max(1, int(round(label_spacing / (speed * dt))))
