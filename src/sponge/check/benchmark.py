@@ -209,11 +209,11 @@ def save_outputs(rows: list[dict], out: str | Path) -> dict:
         ax.scatter(e["waypoints"], e["coverage"] * 100, marker=markers[e["planner"]], c=colours[e["model"]], s=45)
         ax.annotate(e["dish"], (e["waypoints"], e["coverage"] * 100), fontsize=7, xytext=(3, 2),
                     textcoords="offset points")
-    for planner, marker in markers.items():
-        ax.scatter([], [], marker=marker, c="black", label=f"{planner} planner")
-    for model, colour in colours.items():
-        ax.scatter([], [], marker="o", c=colour, label=f"{model} model")
-    ax.axhline(98, color="#d62728", lw=0.8, ls="--")
+    for planner in dict.fromkeys(e["planner"] for e in table):
+        ax.scatter([], [], marker=markers[planner], c="black", label=f"{planner} planner")
+    for model in dict.fromkeys(e["model"] for e in table):
+        ax.scatter([], [], marker="o", c=colours[model], label=f"{model} model")
+    ax.axhline(98, color="#d62728", lw=0.8, ls="--", label="98% goal")
     ax.set_xlabel("waypoints (mean over placements)")
     ax.set_ylabel("executed coverage (%)")
     ax.set_title("coverage against waypoints, per dish")
