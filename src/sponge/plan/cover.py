@@ -76,18 +76,20 @@ def greedy_cover(matrix: np.ndarray, target: float = 1.0) -> Cover:
 
 
 def ilp_cover(matrix: np.ndarray, target: float = 1.0, time_limit: float = 0.5) -> Cover:
-    """Minimum set cover as an integer program (HiGHS), time-limited, started from the greedy cover.
+    """Minimum set cover as an integer program (HiGHS), time-limited, never worse than greedy.
 
-    Full cover: min sum x  s.t.  A^T x >= 1 on every point.  Partial (``target`` < 1): a 0/1 variable
-    y per point with A^T x >= y and sum y >= needed. The lower bound is the better of the LP
-    relaxation (rounded up) and the branch-and-bound's dual bound.
+    Full cover: min sum x  s.t.  A^T x >= 1 on every point.  Partial (``target`` < 1): a variable
+    y per point in [0, 1] with A^T x >= y and sum y >= needed (y need not be declared integral: for
+    0/1 x the best y is 0/1 anyway). The LP relaxation is solved first for the lower bound (rounded
+    up), which the branch-and-bound's dual bound may raise; the branch-and-bound gets what is left
+    of ``time_limit``.
     """
     began = time.perf_counter()
     needed = check_reachable(matrix, target)
     greedy = greedy_cover(matrix, target)
     m = matrix.shape[0]
-    # Points covered by exactly the same candidates are one constraint (a y variable weighted by
-    # how many points it stands for): typically 5-10x fewer rows for the solver.
+    # Points covered by exactly the same candidates share one constraint (their y is weighted by
+    # their number). Few merge on a camera cloud, but it costs nothing.
     coverable = matrix[:, matrix.any(axis=0)]
     patterns, weights = np.unique(coverable.T, axis=0, return_counts=True)
     a = sparse.csr_matrix(patterns.astype(float))  # patterns x candidates
@@ -102,14 +104,13 @@ def ilp_cover(matrix: np.ndarray, target: float = 1.0, time_limit: float = 0.5) 
         total = sparse.csr_matrix(np.concatenate([np.zeros(m), weights])[None].astype(float))
         constraints = [optimize.LinearConstraint(link, lb=0, ub=np.inf),
                        optimize.LinearConstraint(total, lb=needed, ub=np.inf)]
-        integrality = np.ones(m + k)
+        integrality = np.concatenate([np.ones(m), np.zeros(k)])
     bounds = optimize.Bounds(0, 1)
     relaxed = optimize.milp(cost, constraints=constraints, integrality=np.zeros_like(integrality), bounds=bounds)
-    lp_bound = math.ceil(relaxed.fun - 1e-6) if relaxed.success else 1
+    bound = math.ceil(relaxed.fun - 1e-6) if relaxed.success else math.ceil(needed / matrix.sum(axis=1).max())
     remaining = max(0.05, time_limit - (time.perf_counter() - began))
     result = optimize.milp(cost, constraints=constraints, integrality=integrality, bounds=bounds,
                            options={"time_limit": remaining, "disp": False})
-    bound = lp_bound
     dual = getattr(result, "mip_dual_bound", None)
     if dual is not None and np.isfinite(dual):
         bound = max(bound, math.ceil(dual - 1e-6))
