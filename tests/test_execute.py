@@ -97,3 +97,17 @@ def test_sliding_between_two_presses_wipes_the_band_between_them():
     swept_points = cloud.points[slid.swept[1]]
     assert np.all(np.abs(swept_points[:, 1]) < reach) and np.all(np.abs(swept_points[:, 0]) < 0.06 + reach)
     assert slid.path_length == pytest.approx(0.12, rel=0.1)
+
+
+@pytest.mark.parametrize("args,needle", [
+    (["--planners", "ilp,magic"], "unknown planner"),
+    (["--models", "local,psychic"], "unknown model"),
+    (["--models", "paper"], "--paper-model"),
+    (["--placements", "0"], "at least 1"),
+    (["--dishes", "teapot"], "unknown dish"),
+])
+def test_benchmark_bad_input_is_one_line_and_exit_2(capsys, tmp_path, args, needle):
+    assert main(["benchmark", *args, "--out", str(tmp_path / "b")]) == 2
+    err = capsys.readouterr().err
+    assert needle in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "b").exists()

@@ -97,6 +97,7 @@ def _model(name: str, dish: Dish, spec: BenchmarkSpec):
 
 def run_benchmark(spec: BenchmarkSpec, out: str | Path, log=print) -> list[dict]:
     """Run (or resume) the benchmark into ``out/results.json``; returns all rows."""
+    dishes = [resolve_dish(d, spec.up_axis) for d in spec.dishes]
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     results_path = out / "results.json"
@@ -111,7 +112,6 @@ def run_benchmark(spec: BenchmarkSpec, out: str | Path, log=print) -> list[dict]
             raise InputError(f"{results_path} was made with other settings; use another --out or delete it")
         rows = saved["rows"]
     done = {(r["dish"], r["placement"], r["model"], r["planner"]) for r in rows}
-    dishes = [resolve_dish(d, spec.up_axis) for d in spec.dishes]
     for dish_name, base in zip(spec.dishes, dishes):
         for k in range(spec.placements):
             yaw, shift = placement(spec.seed, dish_name, k)
