@@ -178,14 +178,14 @@ def aggregate(rows: list[dict]) -> list[dict]:
 
 def markdown_table(table: list[dict]) -> str:
     lines = ["| dish | model | planner | runs | executed coverage % (min) | predicted % | waypoints | path m | "
-             "plan s | failed presses |", "|---|---|---|---:|---:|---:|---:|---:|---:|---:|"]
+             "plan s | failed presses | notes |", "|---|---|---|---:|---:|---:|---:|---:|---:|---:|---|"]
     for e in table:
+        note = (f"{e['reachable_only']} plan(s): target out of reach, every reachable point planned"
+                if e["reachable_only"] else "")
         lines.append(
             f"| {e['dish']} | {e['model']} | {e['planner']} | {e['runs']} | {e['coverage'] * 100:.2f} "
             f"({e['coverage_min'] * 100:.1f}) | {e['predicted_coverage'] * 100:.2f} | {e['waypoints']:.1f} | "
-            f"{e['path_length_m']:.2f} | {e['plan_time_s']:.1f} | {e['failed_presses']} |"
-            + ("" if not e["reachable_only"] else f" {e['reachable_only']} plan(s): target out of reach, every "
-               "reachable point planned |"))
+            f"{e['path_length_m']:.2f} | {e['plan_time_s']:.1f} | {e['failed_presses']} | {note} |")
     return "\n".join(lines) + "\n"
 
 
