@@ -212,3 +212,16 @@ def test_unreachable_target_names_the_best_reachable(capsys, tmp_path):
     err = capsys.readouterr().err
     assert code == 2 and "best reachable" in err and "--target max" in err
     assert not (tmp_path / "o").exists()
+
+
+def test_confident_cover_presses_uncertain_points_twice():
+    # Points 0-2 are touched with probability 0.6 by each of two presses, points 3-5 with 0.95 by one.
+    probs = np.array([[0.6, 0.6, 0.6, 0.0, 0.0, 0.0],
+                      [0.6, 0.6, 0.6, 0.0, 0.0, 0.0],
+                      [0.0, 0.0, 0.0, 0.95, 0.95, 0.95]])
+    strength = -np.log1p(-probs)
+    need = -np.log1p(-0.8)  # each point touched with probability >= 0.8: 1 - 0.4^2 = 0.84 will do
+    for cover in (greedy_cover(strength, 1.0, need), ilp_cover(strength, 1.0, need=need)):
+        assert sorted(cover.rows) == [0, 1, 2] and cover.covered.all()
+    with pytest.raises(InputError, match="best reachable is 0.5000"):
+        greedy_cover(strength, 1.0, -np.log1p(-0.9))  # 0.84 < 0.9: points 0-2 out of reach

@@ -1,6 +1,11 @@
-"""Set cover over a boolean coverage matrix: greedy, integer program, and the paper's random covers.
+"""Set cover over a coverage matrix: greedy, integer program, and the paper's random covers.
 
-A cover is a list of candidate rows whose maps together reach ``needed`` of the N points.
+A cover is a list of candidate rows that together cover ``needed`` of the N points. The matrix is
+boolean (row i covers point j) or, more generally, a *strength* per (candidate, point) with a point
+covered once the strengths of the chosen rows add up to ``need``: with strength -ln(1 - p_ij) and
+need -ln(1 - c), a point counts as covered when the chosen presses together touch it with
+probability at least c (presses treated as independent), so uncertain points get pressed twice.
+A boolean matrix is the case of strengths 0/1 and need 1.
 """
 
 from __future__ import annotations
@@ -13,6 +18,8 @@ import numpy as np
 from scipy import optimize, sparse
 
 from sponge.exceptions import InputError
+
+_EPS = 1e-9
 
 
 @dataclasses.dataclass(frozen=True)
@@ -43,71 +50,78 @@ def needed_points(target: float | None, n_points: int) -> int:
     return min(n_points, math.ceil(target * n_points - 1e-9))
 
 
-def check_reachable(matrix: np.ndarray, target: float | None) -> int:
+def covered_by(matrix: np.ndarray, rows, need: float = 1.0) -> np.ndarray:
+    """(N,) bool points the ``rows`` of a coverage matrix cover together."""
+    return np.asarray(matrix, dtype=float)[np.asarray(rows, dtype=int)].sum(axis=0) >= need - _EPS
+
+
+def check_reachable(matrix: np.ndarray, target: float | None, need: float = 1.0) -> int:
     """``needed_points``, or an error naming the best coverage the candidates can reach.
 
-    A ``target`` of None asks for every point some candidate reaches.
+    A ``target`` of None asks for every point some candidates reach.
     """
     n_points = matrix.shape[1]
-    reachable = int(matrix.any(axis=0).sum())
+    reachable = int(covered_by(matrix, np.arange(len(matrix)), need).sum())
     needed = reachable if target is None else needed_points(target, n_points)
     if reachable < needed:
         raise InputError(
             f"no set of candidate presses reaches coverage {target:g}: the best reachable is "
-            f"{reachable / n_points:.4f} ({n_points - reachable} points no candidate covers); "
+            f"{reachable / n_points:.4f} ({n_points - reachable} points no candidates cover); "
             f"use --target {math.floor(reachable / n_points * 1000) / 1000:g}, --target max (every reachable "
             "point) or more candidates (--centres)")
     return needed
 
 
-def greedy_cover(matrix: np.ndarray, target: float = 1.0) -> Cover:
-    """Largest marginal coverage first, until ``target`` of the points are covered."""
+def greedy_cover(matrix: np.ndarray, target: float | None = 1.0, need: float = 1.0) -> Cover:
+    """Largest marginal coverage first (strength toward the points' need), until ``target`` is met."""
     began = time.perf_counter()
-    needed = check_reachable(matrix, target)
-    covered = np.zeros(matrix.shape[1], dtype=bool)
-    gains = matrix.sum(axis=1).astype(int)
-    rows = []
-    while covered.sum() < needed:
+    needed = check_reachable(matrix, target, need)
+    strength = np.asarray(matrix, dtype=float)
+    have = np.zeros(strength.shape[1])
+    rows: list[int] = []
+    while (have >= need - _EPS).sum() < needed:
+        gains = np.minimum(strength, np.maximum(need - have, 0.0)).sum(axis=1)
+        gains[rows] = -1.0  # a press repeated adds nothing real
         row = int(np.argmax(gains))
         rows.append(row)
-        covered |= matrix[row]
-        gains = (matrix & ~covered).sum(axis=1)
-    return Cover(np.array(rows, dtype=int), covered, None, False, time.perf_counter() - began)
+        have += strength[row]
+    return Cover(np.array(rows, dtype=int), have >= need - _EPS, None, False, time.perf_counter() - began)
 
 
-def ilp_cover(matrix: np.ndarray, target: float = 1.0, time_limit: float = 0.5) -> Cover:
+def ilp_cover(matrix: np.ndarray, target: float | None = 1.0, time_limit: float = 0.5, need: float = 1.0) -> Cover:
     """Minimum set cover as an integer program (HiGHS), time-limited, never worse than greedy.
 
-    Full cover: min sum x  s.t.  A^T x >= 1 on every point.  Partial (``target`` < 1): a variable
-    y per point in [0, 1] with A^T x >= y and sum y >= needed (y need not be declared integral: for
-    0/1 x the best y is 0/1 anyway). The LP relaxation is solved first for the lower bound (rounded
-    up), which the branch-and-bound's dual bound may raise; the branch-and-bound gets what is left
-    of ``time_limit``.
+    Full cover: min sum x  s.t.  S^T x >= need on every point.  Partial (``target`` < 1): a variable
+    y per point in [0, 1] with S^T x >= need y and sum y >= needed (y need not be declared integral:
+    for 0/1 x the best y is 0/1 anyway). The LP relaxation is solved first for the lower bound
+    (rounded up), which the branch-and-bound's dual bound may raise; the branch-and-bound gets what
+    is left of ``time_limit``.
     """
     began = time.perf_counter()
-    needed = check_reachable(matrix, target)
-    greedy = greedy_cover(matrix, target)
-    m = matrix.shape[0]
+    needed = check_reachable(matrix, target, need)
+    greedy = greedy_cover(matrix, target, need)
+    strength = np.asarray(matrix, dtype=float)
+    m = strength.shape[0]
+    reachable = strength[:, covered_by(strength, np.arange(m), need)]
     # Points covered by exactly the same candidates share one constraint (their y is weighted by
     # their number). Few merge on a camera cloud, but it costs nothing.
-    coverable = matrix[:, matrix.any(axis=0)]
-    patterns, weights = np.unique(coverable.T, axis=0, return_counts=True)
-    a = sparse.csr_matrix(patterns.astype(float))  # patterns x candidates
+    patterns, weights = np.unique(reachable.T, axis=0, return_counts=True)
+    a = sparse.csr_matrix(patterns)  # patterns x candidates
     k = len(patterns)
-    if needed >= coverable.shape[1]:  # every reachable point: no y variables
+    if needed >= reachable.shape[1]:  # every reachable point: no y variables
         cost = np.ones(m)
-        constraints = [optimize.LinearConstraint(a, lb=1, ub=np.inf)]
+        constraints = [optimize.LinearConstraint(a, lb=need, ub=np.inf)]
         integrality = np.ones(m)
     else:
         cost = np.concatenate([np.ones(m), np.zeros(k)])
-        link = sparse.hstack([a, -sparse.identity(k)])
+        link = sparse.hstack([a, -need * sparse.identity(k)])
         total = sparse.csr_matrix(np.concatenate([np.zeros(m), weights])[None].astype(float))
         constraints = [optimize.LinearConstraint(link, lb=0, ub=np.inf),
                        optimize.LinearConstraint(total, lb=needed, ub=np.inf)]
         integrality = np.concatenate([np.ones(m), np.zeros(k)])
     bounds = optimize.Bounds(0, 1)
     relaxed = optimize.milp(cost, constraints=constraints, integrality=np.zeros_like(integrality), bounds=bounds)
-    bound = math.ceil(relaxed.fun - 1e-6) if relaxed.success else math.ceil(needed / matrix.sum(axis=1).max())
+    bound = math.ceil(relaxed.fun - 1e-6) if relaxed.success else 1
     remaining = max(0.05, time_limit - (time.perf_counter() - began))
     result = optimize.milp(cost, constraints=constraints, integrality=integrality, bounds=bounds,
                            options={"time_limit": remaining, "disp": False})
@@ -117,10 +131,10 @@ def ilp_cover(matrix: np.ndarray, target: float = 1.0, time_limit: float = 0.5) 
     rows = greedy.rows
     if result.x is not None:
         chosen = np.flatnonzero(result.x[:m] > 0.5)
-        if matrix[chosen].any(axis=0).sum() >= needed and len(chosen) <= len(rows):
+        if covered_by(strength, chosen, need).sum() >= needed and len(chosen) <= len(rows):
             rows = chosen
-    covered = matrix[rows].any(axis=0)
-    return Cover(np.asarray(rows, dtype=int), covered, bound, len(rows) <= bound, time.perf_counter() - began)
+    return Cover(np.asarray(rows, dtype=int), covered_by(strength, rows, need), bound, len(rows) <= bound,
+                 time.perf_counter() - began)
 
 
 def random_covers(predict, fits, n_points: int, target: float, n_sets: int = 50, seed: int = 0,

@@ -11,7 +11,7 @@ from sponge.exceptions import InputError
 from sponge.model.base import ContactModel
 from sponge.perception.camera import PointCloud
 from sponge.plan.candidates import DEFAULT_YAWS_DEG, Candidates, candidates_at, fits, make_candidates
-from sponge.plan.cover import Cover, check_reachable, greedy_cover, ilp_cover, random_covers
+from sponge.plan.cover import Cover, check_reachable, covered_by, greedy_cover, ilp_cover, random_covers
 from sponge.plan.tour import path_length, routing_tour, two_opt
 from sponge.sim.press import PressSpec
 from sponge.sim.sponge_body import SpongeSpec
@@ -34,9 +34,11 @@ class PlanSettings:
         seed: Seeds the candidate sampling and the paper planner.
         fill_gaps: Add candidates centred on the points no candidate covers (one more round of
             predictions; off for the oracle, whose every prediction is a simulated press).
-        confidence: A point counts as covered by a press when the model's probability reaches this
-            (None: the model's own threshold). Higher is more conservative: more presses, fewer
-            points lost to the model's false positives when the plan is executed.
+        confidence: For greedy/ilp: a point counts as covered when the chosen presses together
+            touch it with at least this probability (1 - prod(1 - p), presses taken as independent),
+            so points the model is unsure of get more than one press. None: a point is covered by a
+            press whose probability reaches the model's own threshold (its F1-tuned decision). The
+            paper planner always uses the threshold.
     """
 
     planner: str = "ilp"
@@ -67,7 +69,8 @@ class Plan:
 
     Attributes:
         indices, yaws: (W,) cloud indices and yaws (radians) of the presses, in visiting order.
-        maps: (W, N) bool predicted contact maps of the presses, in the same order.
+        maps: (W, N) bool predicted contact maps of the presses (at the model's threshold), in order.
+        covered: (N,) bool points the plan covers by the planner's own rule (see ``confidence``).
         counts: (N,) int how many presses are predicted to touch each point.
         lower_bound: No plan from these candidates covers the target with fewer presses (or None).
         candidates: How many candidate maps were predicted (by the paper planner: in all its covers).
@@ -79,6 +82,7 @@ class Plan:
     indices: np.ndarray
     yaws: np.ndarray
     maps: np.ndarray
+    covered: np.ndarray
     counts: np.ndarray
     lower_bound: int | None
     candidates: int
@@ -89,7 +93,7 @@ class Plan:
 
     @property
     def coverage(self) -> float:
-        return float((self.counts > 0).mean())
+        return float(self.covered.mean())
 
     def __len__(self) -> int:
         return len(self.indices)
@@ -115,17 +119,32 @@ def plan_coverage(cloud: PointCloud, model: ContactModel, settings: PlanSettings
     check_cloud(cloud)
     began = time.perf_counter()
     timings = {}
-    threshold = model.threshold if settings.confidence is None else settings.confidence
 
-    def predict(indices, yaws):
-        return model.predict(cloud, np.asarray(indices), np.asarray(yaws, dtype=float)) >= threshold
+    def probabilities(indices, yaws):
+        return model.predict(cloud, np.asarray(indices), np.asarray(yaws, dtype=float))
+
+    if settings.confidence is None:
+        need = 1.0
+
+        def strengths(probs):
+            return (probs >= model.threshold).astype(float)
+    else:
+        need = -np.log1p(-settings.confidence)
+
+        def strengths(probs):
+            # -ln(1 - p) adds up over presses to -ln P(missed by all); p < 0.05 counts as no contact.
+            return np.where(probs >= 0.05, -np.log1p(-np.minimum(probs, 0.999)), 0.0)
 
     if settings.planner == "paper":
+        def predict(indices, yaws):
+            return probabilities(indices, yaws) >= model.threshold
+
         presses, maps, scored = random_covers(predict, lambda i, y: fits(cloud, i, y, sponge, spec), len(cloud),
                                               settings.target, settings.n_sets, settings.seed)
         timings["cover"] = time.perf_counter() - began
         indices = np.array([p[0] for p in presses], dtype=int)
         yaws = np.array([p[1] for p in presses], dtype=float)
+        covered = maps.any(axis=0)
         lower_bound, unreachable = None, np.zeros(0, dtype=int)
         tic = time.perf_counter()
         order = two_opt(cloud.points[indices], start)
@@ -133,33 +152,36 @@ def plan_coverage(cloud: PointCloud, model: ContactModel, settings: PlanSettings
         candidates = make_candidates(cloud, settings.centres, settings.yaws_deg, sponge, spec, settings.seed)
         timings["candidates"] = time.perf_counter() - began
         tic = time.perf_counter()
-        matrix = predict(candidates.indices, candidates.yaws)
+        probs = probabilities(candidates.indices, candidates.yaws)
         if settings.fill_gaps:
-            candidates, matrix = _fill_gaps(cloud, predict, candidates, matrix, settings, sponge, spec)
+            candidates, probs = _fill_gaps(cloud, probabilities, candidates, probs, strengths, need, settings,
+                                           sponge, spec)
         timings["predict"] = time.perf_counter() - tic
-        unreachable = np.flatnonzero(~matrix.any(axis=0))
-        check_reachable(matrix, settings.target)
-        cover: Cover = (ilp_cover(matrix, settings.target, settings.time_limit) if settings.planner == "ilp"
-                        else greedy_cover(matrix, settings.target))
+        matrix = strengths(probs)
+        unreachable = np.flatnonzero(~covered_by(matrix, np.arange(len(matrix)), need))
+        check_reachable(matrix, settings.target, need)
+        cover: Cover = (ilp_cover(matrix, settings.target, settings.time_limit, need) if settings.planner == "ilp"
+                        else greedy_cover(matrix, settings.target, need))
         timings["cover"] = cover.solve_time
-        indices, yaws, maps = candidates.indices[cover.rows], candidates.yaws[cover.rows], matrix[cover.rows]
+        indices, yaws = candidates.indices[cover.rows], candidates.yaws[cover.rows]
+        maps, covered = probs[cover.rows] >= model.threshold, cover.covered
         lower_bound, scored = cover.lower_bound, len(candidates)
         tic = time.perf_counter()
         order = routing_tour(cloud.points[indices], start)
     timings["tour"] = time.perf_counter() - tic
     timings["total"] = time.perf_counter() - began
     indices, yaws, maps = indices[order], yaws[order], maps[order]
-    return Plan(indices=indices, yaws=yaws, maps=maps, counts=maps.sum(axis=0).astype(int),
+    return Plan(indices=indices, yaws=yaws, maps=maps, covered=covered, counts=maps.sum(axis=0).astype(int),
                 lower_bound=lower_bound, candidates=int(scored), unreachable=unreachable,
                 path_length=path_length(cloud.points, indices, start),
                 timings={k: round(v, 4) for k, v in timings.items()}, settings=settings)
 
 
-def _fill_gaps(cloud, predict, candidates: Candidates, matrix, settings, sponge, spec):
-    """Add candidates centred on the points no candidate covers (once), so few points stay unreachable."""
-    gaps = np.flatnonzero(~matrix.any(axis=0))
+def _fill_gaps(cloud, probabilities, candidates: Candidates, probs, strengths, need, settings, sponge, spec):
+    """Add candidates centred on the points the candidates cannot cover (once), so few stay unreachable."""
+    gaps = np.flatnonzero(~covered_by(strengths(probs), np.arange(len(probs)), need))
     if len(gaps) == 0:
-        return candidates, matrix
+        return candidates, probs
     # One new centre per cluster of gaps: the first gap point left, then those over 1 cm from it, ...
     centres, left = [], gaps.copy()
     while len(left):
@@ -167,6 +189,6 @@ def _fill_gaps(cloud, predict, candidates: Candidates, matrix, settings, sponge,
         left = left[np.linalg.norm(cloud.points[left] - cloud.points[left[0]], axis=1) > 0.01]
     extra = candidates_at(cloud, centres, settings.yaws_deg, sponge, spec)
     if len(extra) == 0:
-        return candidates, matrix
+        return candidates, probs
     return candidates.extended(extra.indices, extra.yaws), np.vstack(
-        [matrix, predict(extra.indices, extra.yaws)])
+        [probs, probabilities(extra.indices, extra.yaws)])
