@@ -115,4 +115,7 @@ def slide(scene: PressScene, cloud: PointCloud, start: int, start_yaw: float, en
         return SlideResult(swept, arrival, f"slide stopped: {failure}", length)
     outcome, net, steps = settle(scene, spec, touched=True)
     arrival = finish(scene, cloud, end, float(yaws[-1]), spec, rule, outcome, net, steps, time.perf_counter() - began)
+    if not arrival.converged:  # the sheared sponge did not settle: lift and press again, as a robot would
+        retry = press(scene, cloud, end, end_yaw, spec, rule)
+        return SlideResult(swept, retry, f"pressed again: the slide's arrival failed ({arrival.failure})", length)
     return SlideResult(swept, arrival, "", length)
