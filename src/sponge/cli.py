@@ -462,7 +462,8 @@ def build_parser() -> argparse.ArgumentParser:
                     "(default: the model's threshold; higher = more presses, fewer missed points)")
     pl.add_argument("--yaws", default="-45,0,45,90", help="candidate yaws in degrees (default -45,0,45,90)")
     pl.add_argument("--start", help="X,Y,Z: the tool's start position (m), where the tour begins")
-    pl.add_argument("--time-limit", type=float, default=0.5, help="seconds for the integer program (default 0.5)")
+    pl.add_argument("--time-limit", type=float, default=0.3, help="seconds for the integer program (default 0.3; "
+                    "longer finds smaller covers on large dishes)")
     pl.add_argument("--force", type=float, default=5.0, help="press force in newtons (default 5)")
     pl.add_argument("--points", type=int, default=2048, help="points in the cloud (default 2048)")
     pl.add_argument("--seed", type=int, default=0)

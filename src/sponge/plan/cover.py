@@ -88,7 +88,7 @@ def greedy_cover(matrix: np.ndarray, target: float | None = 1.0, need: float = 1
     return Cover(np.array(rows, dtype=int), have >= need - _EPS, None, False, time.perf_counter() - began)
 
 
-def ilp_cover(matrix: np.ndarray, target: float | None = 1.0, time_limit: float = 0.5, need: float = 1.0) -> Cover:
+def ilp_cover(matrix: np.ndarray, target: float | None = 1.0, time_limit: float = 0.3, need: float = 1.0) -> Cover:
     """Minimum set cover as an integer program (HiGHS), time-limited, never worse than greedy.
 
     Full cover: min sum x  s.t.  S^T x >= need on every point.  Partial (``target`` < 1): a variable

@@ -46,7 +46,7 @@ class PlanSettings:
     centres: int = 128
     yaws_deg: tuple = DEFAULT_YAWS_DEG
     n_sets: int = 50
-    time_limit: float = 0.5
+    time_limit: float = 0.3
     seed: int = 0
     confidence: float | None = None
     fill_gaps: bool = True
