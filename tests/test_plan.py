@@ -180,6 +180,8 @@ def test_plan_cli_writes_plan_picture_and_view(tmp_path):
         (["--dish", "bowl", "--model", "nowhere"], "not a model folder"),
         (["--dish", "bowl", "--cloud", "x.npy"], "exactly one"),
         (["--cloud", "missing.npy"], "does not exist"),
+        (["--dish", "bowl", "--crop", "0,0,0,1,1,1"], "describe a --cloud"),
+        (["--cloud", "x.npy", "--place", "0,0,0,0"], "--place moves a --dish"),
     ],
 )
 def test_plan_bad_input_is_one_line_and_exit_2(capsys, tmp_path, args, needle):

@@ -215,7 +215,6 @@ def _model_record(name: str, model) -> dict:
 
 def cmd_plan(args) -> int:
     import dataclasses
-    from pathlib import Path
 
     from sponge.geometry.dishes import place_dish
     from sponge.perception.camera import capture
@@ -228,6 +227,11 @@ def cmd_plan(args) -> int:
         raise SpongeError(f"unknown --planner {args.planner!r}; use one of {', '.join(PLANNERS)}")
     if (args.dish is None) == (args.cloud is None):
         raise SpongeError("give exactly one of --dish NAME|MESH and --cloud FILE")
+    if args.dish is not None and (args.crop or args.camera_pos or args.segmented):
+        raise SpongeError("--crop, --camera-pos and --segmented describe a --cloud file; a --dish is seen by "
+                          "the built-in camera")
+    if args.cloud is not None and args.place:
+        raise SpongeError("--place moves a --dish; a --cloud is planned where it was scanned")
     yaws = tuple(_floats(args.yaws, len(args.yaws.split(",")), "--yaws"))
     settings = PlanSettings(planner=args.planner, target=_target(args.target), centres=args.centres,
                             yaws_deg=yaws, seed=args.seed,
