@@ -374,6 +374,8 @@ def cmd_export(args) -> int:
 
     if args.robot != "panda":
         raise SpongeError(f"unknown --robot {args.robot!r}; supported: panda")
+    if Path(args.out).exists() and not Path(args.out).is_dir():
+        raise SpongeError(f"--out {args.out!r} is a file; give a folder for trajectory.json and joints.csv")
     record = read_plan(args.plan)
     pose = parse_pose(args.object_pose)
     trajectory = export_plan(record, pose, Panda(tool_offset=_positive(args.tool_offset, "--tool-offset", "m")))

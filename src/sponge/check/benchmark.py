@@ -99,6 +99,8 @@ def run_benchmark(spec: BenchmarkSpec, out: str | Path, log=print) -> list[dict]
     """Run (or resume) the benchmark into ``out/results.json``; returns all rows."""
     dishes = [resolve_dish(d, spec.up_axis) for d in spec.dishes]
     out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise InputError(f"--out {str(out)!r} is a file; give a folder for the benchmark's results")
     out.mkdir(parents=True, exist_ok=True)
     results_path = out / "results.json"
     rows: list[dict] = []
