@@ -48,7 +48,7 @@ class SegmentedScan:
     Attributes:
         cloud: The dish's cloud in the table frame.
         scan_to_table: (4, 4) transform from the scan's frame to the table frame.
-        table_points, dish_points, removed_points: How many points each step kept or dropped.
+        counts: Points at each step: "scan", "voxels" (after thinning), "table", "dish".
     """
 
     cloud: PointCloud
