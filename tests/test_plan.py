@@ -198,6 +198,7 @@ def test_plan_refuses_bad_clouds(capsys, tmp_path):
         "nan.npy": np.r_[rng.uniform(-0.1, 0.1, (500, 3)), [[np.nan, 0, 0]]],
         "sparse.npy": np.c_[rng.uniform(-0.4, 0.4, (100, 2)), np.zeros(100)],
         "shape.npy": np.zeros((100, 4)),
+        "line.npy": np.c_[np.linspace(0, 0.1, 200), np.zeros(200), np.zeros(200)],
     }
     for name, array in cases.items():
         np.save(tmp_path / name, array)

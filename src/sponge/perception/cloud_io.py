@@ -84,11 +84,15 @@ def _area_per_point(points: np.ndarray, camera_position: np.ndarray) -> float:
     Triangles of the Delaunay triangulation in the image plane (seen from the camera, roughly top
     down) that span gaps (edges over 3x the median edge) are left out.
     """
-    from scipy.spatial import Delaunay
+    from scipy.spatial import Delaunay, QhullError
 
     seen_from = points - camera_position
     image = seen_from[:, :2] / np.maximum(-seen_from[:, 2:3], 1e-6)
-    triangles = Delaunay(image).simplices
+    try:
+        triangles = Delaunay(image).simplices
+    except QhullError:
+        raise InputError("the cloud is degenerate as the camera sees it (its points lie on a line or a "
+                         "point); give a scan of a surface") from None
     corners = points[triangles]
     edges = np.linalg.norm(corners - np.roll(corners, 1, axis=1), axis=2)
     keep = edges.max(axis=1) <= 3 * np.median(edges)
