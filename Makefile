@@ -23,7 +23,7 @@ system-deps:
 
 demo: $(STAMP)
 	@mkdir -p out/demo
-	$(BIN)/sponge plan --dish bowl --model default --planner ilp --out out/demo --json > out/demo/summary.json
+	$(BIN)/sponge plan --dish bowl --model default --planner ilp --confidence 0.9 --out out/demo --json > out/demo/summary.json
 	@cat out/demo/summary.json
 	$(BIN)/sponge execute --plan out/demo/plan.json --json --png out/demo/executed.png > out/demo/executed.json
 	@$(BIN)/python -c "import json; r = json.load(open('out/demo/executed.json')); print('executed in the physics: coverage', r['coverage'], 'with', r['waypoints'], 'presses,', r['failed_presses'], 'failed')"
