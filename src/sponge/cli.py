@@ -291,10 +291,8 @@ def cmd_plan(args) -> int:
 
 
 def cmd_execute(args) -> int:
-    import numpy as np
-
     from sponge.check.execute import execute_record
-    from sponge.plan.plan_file import cloud_from_record, read_plan
+    from sponge.plan.plan_file import cloud_from_record, presses_from_record, read_plan
 
     record = read_plan(args.plan)
     result = execute_record(record, slide=args.slide)
@@ -305,8 +303,7 @@ def cmd_execute(args) -> int:
         from sponge.viz.plan_png import save_plan_png
 
         cloud = cloud_from_record(record)
-        indices = [w["cloud_index"] for w in record["waypoints"]]
-        yaws = [np.radians(w["yaw_deg"]) for w in record["waypoints"]]
+        indices, yaws = presses_from_record(record)
         title = (f"{record['dish']['name']}: executed {summary['waypoints']} presses, measured coverage "
                  f"{summary['coverage']:.1%} (predicted {summary['predicted_coverage']:.1%}), "
                  f"{summary['failed_presses']} failed")

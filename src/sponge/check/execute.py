@@ -121,12 +121,11 @@ def execute(dish: Dish, cloud: PointCloud, indices, yaws, sponge: SpongeSpec = S
 
 def execute_record(record: dict, slide: bool = False) -> Execution:
     """Execute a loaded plan file (see ``sponge.plan.plan_file``)."""
-    from sponge.plan.plan_file import cloud_from_record
+    from sponge.plan.plan_file import cloud_from_record, presses_from_record
 
     dish = dish_for_plan(record)
     cloud = cloud_from_record(record)
-    indices = [w["cloud_index"] for w in record["waypoints"]]
-    yaws = [np.radians(w["yaw_deg"]) for w in record["waypoints"]]
+    indices, yaws = presses_from_record(record)
     press_spec = PressSpec(**record["press"])
     result = execute(dish, cloud, indices, yaws, SpongeSpec.from_dict(record["sponge"]), press_spec, slide=slide)
     start = record.get("start")

@@ -131,6 +131,12 @@ def read_plan(path: str | Path) -> dict:
     return record
 
 
+def presses_from_record(record: dict) -> tuple[list[int], list[float]]:
+    """Cloud indices and yaws (radians) of a plan record's waypoints, in visiting order."""
+    return ([w["cloud_index"] for w in record["waypoints"]],
+            [float(np.radians(w["yaw_deg"])) for w in record["waypoints"]])
+
+
 def cloud_from_record(record: dict) -> PointCloud:
     c = record["cloud"]
     return PointCloud(np.asarray(c["points"], float), np.asarray(c["normals"], float),

@@ -197,7 +197,7 @@ def press(
     if not (np.isfinite(spec.force) and spec.force > 0):
         raise InputError(f"press force must be a positive number of newtons, got {spec.force}")
     began = time.perf_counter()
-    _, dish_rotation, dish_translation = press_frame(cloud, index, yaw)
+    _, dish_rotation, dish_translation = press_frame(cloud.points[index], cloud.normals[index], yaw)
     scene.place_dish(dish_rotation, dish_translation)
     bottom0 = start_height(scene, dish_rotation, dish_translation, spec)
     scene.reset(spec.clearance + scene.sponge.size[2] + (bottom0 or 0.0), spec.force)
@@ -208,11 +208,11 @@ def press(
     return finish(scene, cloud, index, yaw, spec, rule, failure, net, step, time.perf_counter() - began)
 
 
-def press_frame(cloud: PointCloud, index: int, yaw: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def press_frame(point, normal, yaw: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Tool rotation at a press, and the dish -> press frame transform (point to the origin, normal to +Z)."""
-    rotation = tool_rotation(cloud.normals[index], yaw)
+    rotation = tool_rotation(normal, yaw)
     dish_rotation = rotation.T
-    return rotation, dish_rotation, -dish_rotation @ cloud.points[index]
+    return rotation, dish_rotation, -dish_rotation @ np.asarray(point)
 
 
 def settle(scene: PressScene, spec: PressSpec, touched: bool = False) -> tuple[str, float, int]:
@@ -265,7 +265,7 @@ def current_contact(scene: PressScene, cloud: PointCloud, dish_rotation, dish_tr
 def finish(scene: PressScene, cloud: PointCloud, index: int, yaw: float, spec: PressSpec, rule: LabelRule,
            failure: str, net: float, step: int, wall_time: float) -> PressResult:
     """The result of a press that has settled (or failed) at (index, yaw): labels only when converged."""
-    rotation, dish_rotation, dish_translation = press_frame(cloud, index, yaw)
+    rotation, dish_rotation, dish_translation = press_frame(cloud.points[index], cloud.normals[index], yaw)
     labels, nodes, forces, penetration = current_contact(scene, cloud, dish_rotation, dish_translation, rule)
     if not failure and penetration > spec.max_penetration:
         failure = f"penetration {penetration * 1e3:.2f} mm exceeds the {spec.max_penetration * 1e3:.1f} mm limit"

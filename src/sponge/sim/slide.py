@@ -18,9 +18,9 @@ from scipy.sparse import csgraph, csr_matrix
 from scipy.spatial import cKDTree
 
 from sponge.perception.camera import PointCloud
-from sponge.sim.frames import tool_rotation
 from sponge.sim.labels import LabelRule
-from sponge.sim.press import PressResult, PressSpec, current_contact, finish, press, settle, unstable
+from sponge.sim.press import (PressResult, PressSpec, current_contact, finish, press, press_frame, settle,
+                              unstable)
 from sponge.sim.scene import PressScene
 
 
@@ -99,8 +99,7 @@ def slide(scene: PressScene, cloud: PointCloud, start: int, start_yaw: float, en
     swept = np.zeros(len(cloud), dtype=bool)
     failure = ""
     for k in range(1, len(points)):
-        dish_rotation = tool_rotation(normals[k], yaws[k]).T
-        dish_translation = -dish_rotation @ points[k]
+        _, dish_rotation, dish_translation = press_frame(points[k], normals[k], yaws[k])
         scene.place_dish(dish_rotation, dish_translation)
         mujoco.mj_step(m, d)
         failure = unstable(scene, spec)
