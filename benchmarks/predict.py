@@ -2,8 +2,10 @@
 
 Usage: python benchmarks/predict.py [--maps 512] [--repeats 3] [--model default]
 
-Both nets run in one process on the same candidates (random points and yaws on the built-in bowl);
-the figure is the median over repeats, and the ratio between the two is what to compare.
+The nets run in one process on the same candidates (random points and yaws on the built-in bowl):
+the local model (``--model``), the local model's PointNet backbone (untrained, the shape it had
+before the height map) and the paper's PointNet; the figure is the median over repeats, and the
+ratios are what to compare.
 """
 
 from __future__ import annotations
@@ -41,20 +43,22 @@ def main():
     rng = np.random.default_rng(0)
     indices = rng.integers(0, len(cloud), args.maps)
     yaws = rng.uniform(-np.pi / 2, np.pi / 2, args.maps)
-    try:
-        local = load_model(args.model)
-    except Exception:  # no bundled model yet: time an untrained net of the same shape
-        local = LearnedContact(build_net(NetConfig(arch="local")), NetConfig(arch="local"))
-    paper = LearnedContact(build_net(NetConfig(arch="paper")), NetConfig(arch="paper"))
+    local = load_model(args.model)
+    models = {"local": local}
+    for name, config in (("local-pointnet", NetConfig(arch="local", backbone="pointnet")),
+                         ("paper", NetConfig(arch="paper"))):
+        models[name] = LearnedContact(build_net(config), config)
     print(f"# predict benchmark: built-in bowl, {len(cloud)} points, {args.maps} maps, "
-          f"torch {torch.__version__}, {torch.get_num_threads()} threads, native bf16: {native_bf16()}")
+          f"torch {torch.__version__}, {torch.get_num_threads()} threads, native bf16: {native_bf16()}, "
+          f"local backbone: {local.config.backbone}")
     rates = {}
     for precision in ("fp32", "bf16"):
-        for name, model in (("local", local), ("paper", paper)):
+        for name, model in models.items():
             model.bf16 = precision == "bf16"
             rates[name, precision] = maps_per_second(model, cloud, indices, yaws, args.repeats)
             print(f"{name} {precision}: {rates[name, precision]:.0f} maps/s")
-        print(f"local / paper ({precision}): {rates['local', precision] / rates['paper', precision]:.1f}x")
+        print(f"local / paper ({precision}): {rates['local', precision] / rates['paper', precision]:.1f}x, "
+              f"local / local-pointnet: {rates['local', precision] / rates['local-pointnet', precision]:.1f}x")
     print(f"rigid: {maps_per_second(RigidFootprint(), cloud, indices, yaws, args.repeats):.0f} maps/s")
     print(f"local bf16 / fp32: {rates['local', 'bf16'] / rates['local', 'fp32']:.2f}x")
 

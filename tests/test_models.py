@@ -52,9 +52,9 @@ def test_yaw_after_transform_names_the_same_placement():
         assert abs(x_before @ x_after) == pytest.approx(1.0, abs=1e-9)  # same axis, maybe flipped
 
 
-def _random_model(arch):
-    config = NetConfig(arch=arch)
-    return LearnedContact(build_net(config, seed=1), config, bf16=False)  # exact arithmetic for the 1e-5 test
+def _random_model(arch, backbone="heightmap"):
+    config = NetConfig(arch=arch, backbone=backbone)
+    return LearnedContact(build_net(config, seed=1), config, bf16=False)  # float32 for the 1e-4 tests
 
 
 def test_bfloat16_inference_keeps_the_maps(bowl_cloud):
@@ -67,7 +67,8 @@ def test_bfloat16_inference_keeps_the_maps(bowl_cloud):
     assert ((p32 >= exact.threshold) == (p16 >= exact.threshold)).mean() > 0.995
 
 
-def test_local_model_is_pose_invariant_and_paper_model_is_not(bowl, bowl_cloud):
+@pytest.mark.parametrize("backbone", ["heightmap", "pointnet"])
+def test_local_model_is_pose_invariant_and_paper_model_is_not(bowl, bowl_cloud, backbone):
     rng = np.random.default_rng(2)
     indices = rng.integers(0, len(bowl_cloud), 6)
     yaws = rng.uniform(-1.5, 1.5, 6)
@@ -77,11 +78,14 @@ def test_local_model_is_pose_invariant_and_paper_model_is_not(bowl, bowl_cloud):
     moved = PointCloud(bowl_cloud.points @ rotation.T + shift, bowl_cloud.normals @ rotation.T,
                        bowl_cloud.camera_position + shift, bowl_cloud.point_area)
     moved_yaws = [yaw_after_transform(bowl_cloud.normals[i], y, rotation) for i, y in zip(indices, yaws)]
-    local = _random_model("local")
+    local = _random_model("local", backbone)
     a, b = local.predict(bowl_cloud, indices, yaws), local.predict(moved, indices, moved_yaws)
     local_change = np.abs(a - b).max()
-    assert a.shape == (6, len(bowl_cloud)) and local_change < 1e-5
-    assert np.all(a[:, np.linalg.norm(bowl_cloud.points - bowl_cloud.points[indices[0]], axis=1) > 0.09][0] == 0)
+    assert a.shape == (6, len(bowl_cloud)) and local_change < 1e-4  # float32 rounding only
+    # The sponge is symmetric under a half turn: yaw and yaw + 180 degrees are the same press.
+    assert np.abs(local.predict(bowl_cloud, indices, yaws + np.pi) - a).max() < 1e-4
+    far = np.linalg.norm(bowl_cloud.points - bowl_cloud.points[indices[0]], axis=1) > 0.14
+    assert far.any() and np.all(a[0, far] == 0)
     paper = _random_model("paper")
     paper_change = np.abs(paper.predict(bowl_cloud, indices, yaws) - paper.predict(moved, indices, moved_yaws)).max()
     assert paper_change > 10 * local_change + 1e-5

@@ -1,15 +1,15 @@
-"""The learned contact models: the paper's whole-cloud PointNet and our local-patch PointNet.
+"""The learned contact models: the paper's whole-cloud PointNet and our local-patch models.
 
-Both share one PointNet segmentation network (per-point MLP, global max-pool, per-point head);
-they differ in what they feed it.
-
-- ``paper``: every cloud point with xyz (zero-mean), normal, and [sin yaw, cos yaw] at the contact
-  point ([0, 0] elsewhere), as in the SPONGE paper. It sees where the dish stands.
-- ``local``: only the points within ``radius`` of the contact point (the sponge's half diagonal plus
-  a margin), in the tool frame (z along the contact normal, x along the sponge's long side at the
-  yaw), at most ``max_points`` of them (a fixed subsample; the others take the prediction of their
-  nearest sampled neighbour), as features that a half turn of the symmetric sponge leaves alone.
-  Invariant to where the dish stands and how it is turned.
+- ``paper``: a PointNet segmentation network on every cloud point with xyz (zero-mean), normal, and
+  [sin yaw, cos yaw] at the contact point ([0, 0] elsewhere), as in the SPONGE paper. It sees where
+  the dish stands.
+- ``local``: the patch around the contact point in the tool frame (z along the contact normal, x
+  along the sponge's long side at the yaw), invariant to where the dish stands and how it is turned,
+  with one of two backbones:
+  - ``heightmap`` (default, ``model/heightmap.py``): the patch as a height map through a U-Net.
+  - ``pointnet``: the points within ``radius``, at most ``max_points`` of them (a fixed subsample;
+    the others take the prediction of their nearest sampled neighbour), as features that a half
+    turn of the symmetric sponge leaves alone, through the same PointNet as the paper model.
 """
 
 from __future__ import annotations
@@ -26,10 +26,12 @@ from torch import nn
 
 from sponge.exceptions import InputError
 from sponge.model.base import ContactModel
+from sponge.model.heightmap import HeightmapNet, patch_batch
 from sponge.perception.camera import PointCloud
 from sponge.sim.frames import tool_rotation
 
 ARCHS = ("local", "paper")
+BACKBONES = ("heightmap", "pointnet")
 
 
 class _Join(nn.Module):
@@ -81,15 +83,25 @@ class NetConfig:
     """Architecture and input settings of a learned model (stored in its model card)."""
 
     arch: str = "local"
+    backbone: str = "heightmap"  # local: "heightmap" (model/heightmap.py) or "pointnet"
     width: int = 96
     global_dim: int = 256
     radius: float = 0.088  # local: sponge half diagonal (6.8 cm) + 2 cm
     max_points: int = 1024  # local: points per patch
     stages: int = 2
     threshold: float = 0.5
+    grid: int = 33  # heightmap: cells per side (odd: the contact point is a cell centre)
+    cell: float = 0.005  # heightmap: cell size (m); the patch is grid * cell wide
+    grid_width: int = 16  # heightmap: channels of the first U-Net level
+
+    @property
+    def heightmap(self) -> bool:
+        return self.arch == "local" and self.backbone == "heightmap"
 
     @property
     def in_dim(self) -> int:
+        if self.heightmap:
+            return 7
         return 12 if self.arch == "local" else 8
 
 
@@ -149,13 +161,13 @@ def native_bf16() -> bool:
 
 
 class LearnedContact(ContactModel):
-    """A trained ``PointNetSeg`` behind the contact-model interface.
+    """A trained network (``PointNetSeg`` or ``HeightmapNet``) behind the contact-model interface.
 
     Args:
         bf16: Run inference in bfloat16 (default: where the CPU does it in hardware).
     """
 
-    def __init__(self, net: PointNetSeg, config: NetConfig, card: dict | None = None, bf16: bool | None = None):
+    def __init__(self, net: nn.Module, config: NetConfig, card: dict | None = None, bf16: bool | None = None):
         self.net = net.eval()
         self.config = config
         self.card = card or {}
@@ -174,6 +186,13 @@ class LearnedContact(ContactModel):
         out = np.zeros((len(indices), len(cloud)), dtype=np.float32)
         for start in range(0, len(indices), batch):
             chunk = range(start, min(start + batch, len(indices)))
+            if self.config.heightmap:
+                feats, mask, crops = patch_batch(cloud.points, cloud.normals, indices[chunk], yaws[chunk],
+                                                 self.net.half_width)
+                probs = self._probabilities(feats, mask)
+                for row, (k, crop) in enumerate(zip(chunk, crops)):
+                    out[k, crop] = probs[row, : len(crop)]
+                continue
             if self.config.arch == "paper":
                 feats = np.stack([paper_inputs(cloud.points, cloud.normals, indices[k], yaws[k]) for k in chunk])
                 mask = np.ones(feats.shape[:2], dtype=bool)
@@ -203,10 +222,14 @@ class LearnedContact(ContactModel):
         (folder / "card.json").write_text(json.dumps(card, indent=2, sort_keys=True))
 
 
-def build_net(config: NetConfig, seed: int = 0) -> PointNetSeg:
+def build_net(config: NetConfig, seed: int = 0) -> nn.Module:
     if config.arch not in ARCHS:
         raise InputError(f"unknown architecture {config.arch!r}; use one of {', '.join(ARCHS)}")
+    if config.backbone not in BACKBONES:
+        raise InputError(f"unknown backbone {config.backbone!r}; use one of {', '.join(BACKBONES)}")
     torch.manual_seed(seed)
+    if config.heightmap:
+        return HeightmapNet(config.grid, config.cell, config.grid_width)
     return PointNetSeg(config.in_dim, config.width, config.global_dim, config.stages)
 
 
@@ -222,7 +245,7 @@ def load_model(folder: str | Path) -> LearnedContact:
                          "train one with 'sponge train' or use --model default")
     try:
         card = json.loads(card_path.read_text())
-        config = NetConfig(**card["net"])
+        config = NetConfig(**{"backbone": "pointnet", **card["net"]})  # cards before the height map
         net = build_net(config)
         net.load_state_dict(torch.load(weights, weights_only=True))
     except (ValueError, KeyError, RuntimeError, TypeError) as exc:

@@ -14,7 +14,8 @@ from sponge.data import dataset_file
 from sponge.data.jobs import SPLIT_NAMES
 from sponge.exceptions import InputError
 from sponge.model.base import contact_metrics
-from sponge.model.nets import LearnedContact, NetConfig, build_net, local_inputs, paper_inputs
+from sponge.model.heightmap import local_patch
+from sponge.model.nets import LearnedContact, NetConfig, build_net, load_model, local_inputs, paper_inputs
 
 TRAIN_POINTS = 512
 
@@ -42,7 +43,10 @@ def _arrays(dataset, split: str, config: NetConfig):
         maps = dish.contact_maps()
         for row in rows:
             index, yaw = int(dish.presses["index"][row]), float(dish.presses["yaw"][row])
-            if config.arch == "local":
+            if config.heightmap:
+                f, crop = local_patch(dish.points, dish.normals, index, yaw, config.grid * config.cell / 2)
+                truth = maps[row, crop]
+            elif config.arch == "local":
                 f, sampled, _, _ = local_inputs(dish.points, dish.normals, index, yaw,
                                                 dataclasses.replace(config, max_points=TRAIN_POINTS))
                 truth = maps[row, sampled]
@@ -64,9 +68,19 @@ def _scores(net, x, m, batch=64):
     return torch.cat([torch.sigmoid(net(x[i:i + batch], m[i:i + batch])) for i in range(0, len(x), batch)])
 
 
+def mirrored(x: torch.Tensor, generator: torch.Generator) -> torch.Tensor:
+    """Each patch at random as is, mirrored in x, in y, or both (half a turn) - the sponge's symmetries."""
+    flips = torch.randint(0, 2, (len(x), 2), generator=generator) * 2.0 - 1.0
+    sign = torch.ones(len(x), 1, x.shape[-1])
+    sign[:, 0, [0, 3]] = flips[:, :1]
+    sign[:, 0, [1, 4]] = flips[:, 1:]
+    return x * sign
+
+
 def train(data: str | Path, arch: str = "local", out: str | Path = "model", epochs: int = 60, batch: int = 32,
           lr: float = 2e-3, patience: int = 10, seed: int = 0, max_minutes: float | None = None,
-          log=print, command: list[str] | None = None, init: str | Path | None = None) -> LearnedContact:
+          log=print, command: list[str] | None = None, init: str | Path | None = None,
+          backbone: str = "heightmap") -> LearnedContact:
     """Train, keep the epoch with the best validation F1, tune the threshold on validation, save.
 
     ``init`` starts from a trained model folder's weights (same architecture) to train further.
@@ -74,21 +88,20 @@ def train(data: str | Path, arch: str = "local", out: str | Path = "model", epoc
     """
     torch.manual_seed(seed)
     rng = np.random.default_rng(seed)
-    dataset = dataset_file.load(data)
-    config = NetConfig(arch=arch)
-    x_train, y_train, m_train = _arrays(dataset, "train", config)
-    x_val, y_val, m_val = _arrays(dataset, "val", config)
-    log(f"train {arch}: {len(x_train)} training and {len(x_val)} validation presses, "
-        f"{x_train.shape[1]} points each, positives {float(y_train[m_train].mean()):.3f}")
-    net = build_net(config, seed)
+    generator = torch.Generator().manual_seed(seed)
+    config = NetConfig(arch=arch, backbone=backbone)
+    net = build_net(config, seed)  # refuses an unknown architecture before the data is read
     if init is not None:
-        from sponge.model.nets import load_model
-
         start = load_model(init)
         if start.config.arch != arch:
             raise InputError(f"--init model is a {start.config.arch!r} model, not {arch!r}")
-        config = dataclasses.replace(start.config, threshold=0.5)
-        net = start.net
+        config, net = dataclasses.replace(start.config, threshold=0.5), start.net
+    dataset = dataset_file.load(data)
+    x_train, y_train, m_train = _arrays(dataset, "train", config)
+    x_val, y_val, m_val = _arrays(dataset, "val", config)
+    log(f"train {arch} ({config.backbone if arch == 'local' else 'pointnet'}): {len(x_train)} training and "
+        f"{len(x_val)} validation presses, {x_train.shape[1]} points each, "
+        f"positives {float(y_train[m_train].mean()):.3f}")
     optimiser = torch.optim.Adam(net.parameters(), lr=lr)
     schedule = torch.optim.lr_scheduler.CosineAnnealingLR(optimiser, T_max=epochs, eta_min=lr / 20)
     loss_fn = torch.nn.BCEWithLogitsLoss(reduction="none")
@@ -102,6 +115,8 @@ def train(data: str | Path, arch: str = "local", out: str | Path = "model", epoc
         for start in range(0, len(order), batch):
             idx = torch.from_numpy(order[start:start + batch])
             x, y, m = x_train[idx], y_train[idx], m_train[idx]
+            if config.heightmap:
+                x = mirrored(x, generator)
             loss = (loss_fn(net(x, m), y) * m).sum() / m.sum()
             optimiser.zero_grad()
             loss.backward()

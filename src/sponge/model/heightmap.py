@@ -1,0 +1,153 @@
+"""The local model's height-map backbone: the patch as an image under the sponge, a small U-Net, a per-point head.
+
+The sponge comes down along the contact normal, so what it meets is, to first order, a height field
+over its tangent plane. The patch (tool frame, see ``local_patch``) is rasterised onto a square grid
+of ``cell``-sized cells (per cell: occupancy, point count, highest / lowest / mean height, mean
+normal); a U-Net turns that into a feature map whose receptive field spans the whole sponge; every
+point reads the feature map at its (x, y) by bilinear interpolation and a small MLP combines it with
+the point's own height, normal and height below its cell's top into a logit.
+
+A PointNet sees the patch as a set and has to learn neighbourhoods from coordinates; convolutions
+get them for free, which is what lifts the fit (``BENCHMARKS.md``), at a fraction of the PointNet's
+multiply-adds per map.
+
+The sponge is symmetric under a half turn about its normal; the U-Net sees the patch both ways and
+the head reads only half-turn invariant combinations, so the prediction is exactly invariant to it.
+Only points within the sponge's reach are scored (``REACH``); the rest of the patch is context.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from sponge.sim.frames import tool_rotation
+
+HEIGHT_SCALE = 0.04  # m: heights are divided by this before they enter the network
+GRID_CHANNELS = 8  # occupied, count / 4, top, lowest and mean height, mean normal (x, y, z)
+TURN_SIGN = (1.0, 1.0, 1.0, 1.0, 1.0, -1.0, -1.0, 1.0)  # what a half turn does to each channel
+POINT_FEATURES = 13
+# Only points inside this tool-frame box are scored; the rest of the patch is context. Every contact
+# in the reference dataset lies within |x| < 6.3 cm, |y| < 5.2 cm, -0.7 cm < z (the sponge is 11.2 x
+# 7.8 cm and bends about 1.2 cm beyond it); the box leaves 5-6 mm more.
+REACH = (0.068, 0.058, -0.015)
+
+
+def local_patch(points, normals, index: int, yaw: float, half_width: float):
+    """Points of the square patch under the sponge, in the tool frame.
+
+    Returns:
+        features: (P, 7) float32: tool-frame xyz (m) and normal of every point with |x|, |y| and |z|
+            below ``half_width``, and 1 where the point is within the sponge's reach (``REACH``), else 0.
+        crop: (P,) int cloud indices of those points.
+    """
+    feats, mask, crops = patch_batch(points, normals, [index], [yaw], half_width)
+    return feats[0, : len(crops[0])], crops[0]
+
+
+def patch_batch(cloud_points, cloud_normals, indices, yaws, half_width: float):
+    """``local_patch`` for a batch of contacts, padded: (B, P, 7) features, (B, P) mask, crops."""
+    rotations = np.stack([tool_rotation(cloud_normals[i], y) for i, y in zip(indices, yaws)]).astype(np.float32)
+    points, normals = cloud_points.astype(np.float32), cloud_normals.astype(np.float32)
+    local = (points[None] - points[np.asarray(indices)][:, None]) @ rotations
+    rows, cols = np.nonzero(np.all(np.abs(local) < half_width, axis=2))  # row-major: each patch in cloud order
+    counts = np.bincount(rows, minlength=len(rotations))
+    slots = np.arange(len(rows)) - np.repeat(np.cumsum(counts) - counts, counts)
+    feats = np.zeros((len(rotations), max(1, counts.max(initial=0)), 7), np.float32)
+    xyz = local[rows, cols]
+    feats[rows, slots, :3] = xyz
+    feats[rows, slots, 3:6] = (normals[None] @ rotations)[rows, cols]
+    feats[rows, slots, 6] = (np.abs(xyz[:, 0]) < REACH[0]) & (np.abs(xyz[:, 1]) < REACH[1]) & (xyz[:, 2] > REACH[2])
+    mask = np.zeros(feats.shape[:2], bool)
+    mask[rows, slots] = True
+    return feats, mask, np.split(cols, np.cumsum(counts)[:-1])
+
+
+def half_turn(features: torch.Tensor) -> torch.Tensor:
+    """The same patch seen by the sponge turned half a turn: x, y and their normal components negated."""
+    return features * features.new_tensor([-1.0, -1.0, 1.0, -1.0, -1.0, 1.0, 1.0])
+
+
+def _conv(cin: int, cout: int, stride: int = 1) -> nn.Sequential:
+    return nn.Sequential(nn.Conv2d(cin, cout, 3, stride=stride, padding=1), nn.BatchNorm2d(cout), nn.ReLU())
+
+
+class HeightmapNet(nn.Module):
+    """Per-point logits of a tool-frame patch: rasterise, U-Net, sample, per-point MLP.
+
+    Input (B, P, 7) features from ``patch_batch`` and a (B, P) bool mask; output (B, P) logits (points
+    out of reach get -30). The U-Net runs on the patch's grid and on the grid turned half a turn, and
+    every point averages what the two feature maps say at its place; with half-turn invariant point
+    features (heights, products of the odd coordinates) the logits are exactly invariant to the turn.
+    """
+
+    def __init__(self, grid: int = 33, cell: float = 0.005, width: int = 16, head: int = 64):
+        super().__init__()
+        if grid % 2 == 0:
+            raise ValueError("the height map needs an odd number of cells per side")
+        self.grid, self.cell = grid, cell
+        w = width
+        self.enc1 = nn.Sequential(_conv(GRID_CHANNELS, w), _conv(w, w))
+        self.enc2 = nn.Sequential(_conv(w, 2 * w, stride=2), _conv(2 * w, 2 * w))
+        self.enc3 = nn.Sequential(_conv(2 * w, 4 * w, stride=2), _conv(4 * w, 4 * w), _conv(4 * w, 4 * w))
+        self.dec2 = _conv(4 * w + 2 * w, 2 * w)
+        self.dec1 = _conv(2 * w + w, w)
+        self.head = nn.Sequential(nn.Linear(w + POINT_FEATURES, head), nn.ReLU(), nn.Linear(head, head), nn.ReLU(),
+                                  nn.Linear(head, 1))
+
+    @property
+    def half_width(self) -> float:
+        return self.grid * self.cell / 2  # the patch: |x|, |y|, |z| below this
+
+    def rasterise(self, features: torch.Tensor, mask: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """(B, 8, G, G) grid channels and (B, P) height of each point's cell top.
+
+        The contact point is the centre of the middle cell and points go to the nearest cell centre
+        (ties to even), so the half-turned patch lands exactly on this grid turned by 180 degrees.
+        """
+        b, g = len(features), self.grid
+        xyz, normal = features[..., :3].float(), features[..., 3:6].float()
+        cells = (torch.round(xyz[..., :2] / self.cell).long() + g // 2).clamp(0, g - 1)
+        flat = cells[..., 1] * g + cells[..., 0] + torch.arange(b)[:, None] * g * g
+        flat = torch.where(mask, flat, b * g * g)  # padding goes to a spare cell, dropped below
+        keys, size = flat.reshape(-1), b * g * g + 1
+        z = xyz[..., 2].reshape(-1) / HEIGHT_SCALE
+        count = torch.zeros(size).index_add_(0, keys, torch.ones_like(z))
+        sums = torch.zeros(size, 4).index_add_(0, keys, torch.cat([z[:, None], normal.reshape(-1, 3)], dim=1))
+        top = torch.full((size,), -1e4).scatter_reduce_(0, keys, z, "amax", include_self=True)
+        low = torch.full((size,), 1e4).scatter_reduce_(0, keys, z, "amin", include_self=True)
+        occupied = count > 0
+        mean = sums / count.clamp(min=1)[:, None]
+        channels = torch.stack([occupied.float(), count / 4, torch.where(occupied, top, 0), torch.where(occupied, low, 0),
+                                mean[:, 0], mean[:, 1], mean[:, 2], mean[:, 3]], dim=1)[:-1]
+        return channels.reshape(b, g, g, GRID_CHANNELS).permute(0, 3, 1, 2).contiguous(), top[flat]
+
+    def unet(self, grid: torch.Tensor) -> torch.Tensor:
+        e1 = self.enc1(grid)
+        e2 = self.enc2(e1)
+        e3 = self.enc3(e2)
+        d2 = self.dec2(torch.cat([F.interpolate(e3, size=e2.shape[-2:], mode="bilinear", align_corners=True), e2], 1))
+        return self.dec1(torch.cat([F.interpolate(d2, size=e1.shape[-2:], mode="bilinear", align_corners=True), e1], 1))
+
+    def forward(self, features: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+        b = len(features)
+        grid, top = self.rasterise(features, mask)
+        turned = grid.flip(2, 3) * grid.new_tensor(TURN_SIGN)[:, None, None]
+        maps = self.unet(torch.cat([grid, turned]))
+        # Cell centres sit at -1 .. 1 in grid_sample's align_corners=True coordinates.
+        where = (features[..., :2] / (self.cell * (self.grid // 2)))[:, :, None, :]
+        where = torch.cat([where, -where]).to(maps.dtype)
+        both = F.grid_sample(maps, where, mode="bilinear", align_corners=True).squeeze(-1).transpose(1, 2)
+        scored = mask & (features[..., 6] > 0.5)
+        sampled = 0.5 * (both[:b] + both[b:])[scored]
+        z = features[..., 2][scored][:, None] / HEIGHT_SCALE
+        odd = torch.stack([features[..., 0] / self.half_width, features[..., 1] / self.half_width,
+                           features[..., 3], features[..., 4]], dim=-1)[scored]
+        i, j = torch.triu_indices(4, 4)
+        point = torch.cat([z, features[..., 5][scored][:, None], top[scored][:, None] - z, odd[:, i] * odd[:, j]], dim=1)
+        scores = self.head(torch.cat([sampled, point.to(sampled.dtype)], dim=1)).squeeze(-1)
+        logits = torch.full(mask.shape, -30.0, dtype=scores.dtype)
+        logits[scored] = scores
+        return logits
