@@ -93,6 +93,7 @@ class NetConfig:
     grid: int = 33  # heightmap: cells per side (odd: the contact point is a cell centre)
     cell: float = 0.005  # heightmap: cell size (m); the patch is grid * cell wide
     grid_width: int = 16  # heightmap: channels of the first U-Net level
+    coord_scale: float = 0.1  # paper: centred xyz are divided by this (m) so inputs are of order one
 
     @property
     def heightmap(self) -> bool:
@@ -138,11 +139,11 @@ def half_turn_invariant(xyz: np.ndarray, normals: np.ndarray) -> np.ndarray:
     return np.concatenate([xyz[:, 2:3], normals[:, 2:3], products], axis=1).astype(np.float32)
 
 
-def paper_inputs(cloud_points, cloud_normals, index: int, yaw: float) -> np.ndarray:
-    """(N, 8) float32 features of the paper model."""
+def paper_inputs(cloud_points, cloud_normals, index: int, yaw: float, coord_scale: float = 1.0) -> np.ndarray:
+    """(N, 8) float32 features of the paper model: zero-mean xyz / ``coord_scale``, normal, contact sin/cos."""
     contact = np.zeros((len(cloud_points), 2))
     contact[index] = [np.sin(yaw), np.cos(yaw)]
-    centred = cloud_points - cloud_points.mean(axis=0)
+    centred = (cloud_points - cloud_points.mean(axis=0)) / coord_scale
     return np.concatenate([centred, cloud_normals, contact], axis=1).astype(np.float32)
 
 
@@ -194,7 +195,8 @@ class LearnedContact(ContactModel):
                     out[k, crop] = probs[row, : len(crop)]
                 continue
             if self.config.arch == "paper":
-                feats = np.stack([paper_inputs(cloud.points, cloud.normals, indices[k], yaws[k]) for k in chunk])
+                feats = np.stack([paper_inputs(cloud.points, cloud.normals, indices[k], yaws[k], self.config.coord_scale)
+                                  for k in chunk])
                 mask = np.ones(feats.shape[:2], dtype=bool)
                 out[start:start + len(chunk)] = self._probabilities(feats, mask)
                 continue
@@ -245,7 +247,8 @@ def load_model(folder: str | Path) -> LearnedContact:
                          "train one with 'sponge train' or use --model default")
     try:
         card = json.loads(card_path.read_text())
-        config = NetConfig(**{"backbone": "pointnet", **card["net"]})  # cards before the height map
+        # Cards from before the height map and the paper model's coordinate scale:
+        config = NetConfig(**{"backbone": "pointnet", "coord_scale": 1.0, **card["net"]})
         net = build_net(config)
         net.load_state_dict(torch.load(weights, weights_only=True))
     except (ValueError, KeyError, RuntimeError, TypeError) as exc:

@@ -31,8 +31,9 @@ def file_sha256(path: str | Path) -> str:
 def _arrays(dataset, split: str, config: NetConfig):
     """Padded features, labels and masks of every converged press of a split.
 
-    Local patches are subsampled to ``TRAIN_POINTS`` for training (the per-point network and the
-    max-pool do not depend on the count); predictions use the model's ``max_points``.
+    PointNet local patches are subsampled to ``TRAIN_POINTS`` for training (the per-point network and
+    the max-pool do not depend on the count); predictions use the model's ``max_points``. Whole clouds
+    (paper model) are subsampled per batch instead (``contact_kept_subsample``).
     """
     feats, labels = [], []
     code = SPLIT_NAMES.index(split)
@@ -51,7 +52,7 @@ def _arrays(dataset, split: str, config: NetConfig):
                                                 dataclasses.replace(config, max_points=TRAIN_POINTS))
                 truth = maps[row, sampled]
             else:
-                f, truth = paper_inputs(dish.points, dish.normals, index, yaw), maps[row]
+                f, truth = paper_inputs(dish.points, dish.normals, index, yaw, config.coord_scale), maps[row]
             feats.append(f)
             labels.append(truth)
     width = max(len(f) for f in feats)
@@ -75,6 +76,16 @@ def mirrored(x: torch.Tensor, generator: torch.Generator) -> torch.Tensor:
     sign[:, 0, [0, 3]] = flips[:, :1]
     sign[:, 0, [1, 4]] = flips[:, 1:]
     return x * sign
+
+
+def contact_kept_subsample(x, y, m, count: int, generator: torch.Generator):
+    """``count`` random points of each whole-cloud sample, always with its contact point (sin/cos set)."""
+    if x.shape[1] <= count:
+        return x, y, m
+    keys = torch.rand(x.shape[:2], generator=generator) - 2.0 * (x[..., 6:8] != 0).any(dim=-1)
+    keep = torch.argsort(keys, dim=1)[:, :count]
+    return (torch.gather(x, 1, keep[..., None].expand(-1, -1, x.shape[-1])), torch.gather(y, 1, keep),
+            torch.gather(m, 1, keep))
 
 
 def train(data: str | Path, arch: str = "local", out: str | Path = "model", epochs: int = 60, batch: int = 32,
@@ -117,6 +128,8 @@ def train(data: str | Path, arch: str = "local", out: str | Path = "model", epoc
             x, y, m = x_train[idx], y_train[idx], m_train[idx]
             if config.heightmap:
                 x = mirrored(x, generator)
+            elif arch == "paper":  # a PointNet's max-pool barely depends on the point count
+                x, y, m = contact_kept_subsample(x, y, m, TRAIN_POINTS, generator)
             loss = (loss_fn(net(x, m), y) * m).sum() / m.sum()
             optimiser.zero_grad()
             loss.backward()
