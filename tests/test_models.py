@@ -13,7 +13,7 @@ from sponge.model.base import contact_metrics
 from sponge.model.evaluate import yaw_after_transform
 from sponge.model.nets import LearnedContact, NetConfig, build_net, load_model
 from sponge.model.rigid import RigidFootprint
-from sponge.model.train import train
+from sponge.model.train import contact_kept_subsample, mirrored, train
 from sponge.perception.camera import PointCloud
 from sponge.sim.frames import tool_rotation
 from sponge.sim.sponge_body import SpongeSpec
@@ -97,6 +97,24 @@ def tiny_dataset(tmp_path_factory):
     dishes = [(e, 12) for e in parse_dish_spec("plate:1", 0, TRAIN)]
     generate(path, dishes, seed=0, config=GenerateConfig(n_points=512), workers=2, progress=False)
     return path
+
+
+def test_training_subsamples_keep_the_contact_and_the_labels():
+    generator = torch.Generator().manual_seed(0)
+    x = torch.zeros(3, 2048, 8)
+    x[..., 0] = torch.arange(2048.0)
+    x[[0, 1, 2], [5, 2000, 1000], 6:8] = torch.tensor([0.3, 0.9])
+    y, m = (x[..., 0] % 7 == 0).float(), torch.ones(3, 2048, dtype=torch.bool)
+    xs, ys, ms = contact_kept_subsample(x, y, m, 512, generator)
+    assert xs.shape == (3, 512, 8) and ms.all()
+    assert torch.equal((xs[..., 6:8] != 0).any(-1).sum(1), torch.ones(3, dtype=torch.long))  # the contact stays
+    assert torch.equal(ys, (xs[..., 0] % 7 == 0).float()) and len(set(xs[0, :, 0].tolist())) == 512
+    # Mirroring flips x and y with their normal components together, never z or the reach flag.
+    patch = torch.randn(64, 10, 7)
+    flipped = mirrored(patch, generator)
+    assert torch.equal(flipped.abs(), patch.abs()) and torch.equal(flipped[..., [2, 5, 6]], patch[..., [2, 5, 6]])
+    assert torch.equal(torch.sign(flipped[..., 0] * patch[..., 0]), torch.sign(flipped[..., 3] * patch[..., 3]))
+    assert (flipped[..., 0] != patch[..., 0]).any()
 
 
 def test_training_learns_and_round_trips(tiny_dataset, tmp_path):
