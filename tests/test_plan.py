@@ -16,11 +16,13 @@ from sponge.plan.candidates import fits
 from sponge.plan.cover import greedy_cover, ilp_cover, random_covers
 from sponge.plan.plan_file import cloud_from_record, plan_record, read_plan, write_json
 from sponge.plan.planner import PlanSettings, plan_coverage
+from sponge.plan.strokes import StrokePredictor, prune_with_strokes
 from sponge.plan.tour import path_length, routing_tour, two_opt
 from sponge.sim.frames import tool_rotation
 from sponge.sim.press import PressSpec, start_height
 from sponge.sim.scene import PressScene
 from sponge.sim.sponge_body import SpongeSpec
+from sponge.sim.validation import grid_cloud
 
 
 def _matrix(sets, n):
@@ -172,6 +174,33 @@ def test_plan_cli_writes_plan_picture_and_view(tmp_path):
     assert "plotly" in html and len(html) > 1_000_000  # carries its own script: works offline
 
 
+def test_strokes_make_the_presses_between_two_ends_of_a_straight_line_redundant():
+    cloud = grid_cloud(0.0, step=0.004, half=0.16)
+    model = RigidFootprint()
+    line = [int(np.argmin(np.linalg.norm(cloud.points - [x, 0, 0], axis=1))) for x in (-0.12, 0, 0.12)]  # footprints 11.2 cm long: no overlap
+    yaws = np.zeros(len(line))
+    presses = model.predict(cloud, line, yaws)
+
+    def probabilities(indices, yaws):
+        return model.predict(cloud, indices, yaws)
+
+    def at_threshold(probs):
+        return (probs >= model.threshold).astype(float)
+
+    strokes = StrokePredictor(cloud, probabilities, at_threshold)
+    sweep = strokes(line[0], 0.0, line[1], 0.0)
+    assert sweep.any() and not (sweep > 0)[np.abs(cloud.points[:, 1]) > 0.04].any()  # a band the sponge wide
+    kept, total = prune_with_strokes(np.array(line), yaws, presses, strokes, 1.0, None)
+    assert list(kept) == [0, 2]  # the stroke from end to end wipes the footprint between
+    before = presses.sum(axis=0) + sum(strokes(a, 0.0, b, 0.0) for a, b in zip(line[:-1], line[1:]))
+    assert np.all(total[before >= 1] >= 1)  # nothing covered before is lost
+    # Where a stroke alone cannot cover a point (it is trusted at 0.75, the cover needs 0.9), nothing goes.
+    doubtful = StrokePredictor(cloud, probabilities, lambda p: -np.log1p(-np.minimum(p, 0.999)))
+    kept, _ = prune_with_strokes(np.array(line), yaws, -np.log1p(-np.minimum(presses, 0.999)), doubtful,
+                                 -np.log1p(-0.9), None)
+    assert len(kept) == len(line)
+
+
 @pytest.mark.parametrize(
     "args,needle",
     [
@@ -182,6 +211,7 @@ def test_plan_cli_writes_plan_picture_and_view(tmp_path):
         (["--cloud", "missing.npy"], "does not exist"),
         (["--dish", "bowl", "--crop", "0,0,0,1,1,1"], "describe a --cloud"),
         (["--cloud", "x.npy", "--place", "0,0,0,0"], "--place moves a --dish"),
+        (["--dish", "bowl", "--planner", "paper", "--strokes"], "--strokes needs"),
     ],
 )
 def test_plan_bad_input_is_one_line_and_exit_2(capsys, tmp_path, args, needle):

@@ -238,7 +238,7 @@ def cmd_plan(args) -> int:
     settings = PlanSettings(planner=args.planner, target=_target(args.target), centres=args.centres,
                             yaws_deg=yaws, seed=args.seed,
                             time_limit=_positive(args.time_limit, "--time-limit", "seconds"),
-                            confidence=args.confidence)
+                            confidence=args.confidence, strokes=args.strokes)
     sponge = SpongeSpec()
     press = PressSpec(force=_positive(args.force, "--force", "newtons"))
     start = _floats(args.start, 3, "--start") if args.start else None
@@ -297,7 +297,8 @@ def cmd_execute(args) -> int:
     from sponge.plan.plan_file import cloud_from_record, presses_from_record, read_plan
 
     record = read_plan(args.plan)
-    result = execute_record(record, slide=args.slide)
+    slide = args.slide or bool(record["settings"].get("strokes"))  # a stroke plan counts on its slides
+    result = execute_record(record, slide=slide)
     summary = result.summary()
     summary["predicted_coverage"] = record["summary"]["predicted_coverage"]
     if args.png:
@@ -319,7 +320,7 @@ def cmd_execute(args) -> int:
           f"failed, path {summary['path_length_m']:.3f} m, {summary['wall_time_s']:.1f} s")
     for w in summary["per_waypoint"]:
         state = "ok" if w["converged"] else f"FAILED: {w['failure']}"
-        swept = f", {w['swept_points']:4d} swept on the way" if args.slide else ""
+        swept = f", {w['swept_points']:4d} swept on the way" if slide else ""
         print(f"  {w['order'] + 1:3d}: {w['contact_points']:4d} points pressed{swept}, {w['new_points']:4d} new  {state}"
               + (f" ({w['slide_failure']})" if w["slide_failure"] else ""))
     return 0
@@ -341,7 +342,7 @@ def cmd_benchmark(args) -> int:
         spec = BenchmarkSpec(dishes=names(args.dishes), up_axis=args.up_axis, placements=args.placements,
                              planners=names(args.planners), models=names(args.models), target=_target(args.target),
                              centres=args.centres, seed=args.seed, paper_model=args.paper_model,
-                             confidence=args.confidence, slide=args.slide)
+                             confidence=args.confidence, slide=args.slide, strokes=args.strokes)
     rows = run_benchmark(spec, args.out, log=(lambda text: None) if args.json else print)
     outputs = save_outputs(rows, args.out)
     if args.json:
@@ -467,6 +468,8 @@ def build_parser() -> argparse.ArgumentParser:
     pl.add_argument("--centres", type=int, default=128, help="candidate press points (default 128)")
     pl.add_argument("--confidence", type=float, help="probability at which a point counts as covered "
                     "(default: the model's threshold; higher = more presses, fewer missed points)")
+    pl.add_argument("--strokes", action="store_true", help="plan for sliding between presses (execute slides): "
+                    "what the slides wipe counts, presses that then add nothing are dropped")
     pl.add_argument("--yaws", default="-45,0,45,90", help="candidate yaws in degrees (default -45,0,45,90)")
     pl.add_argument("--start", help="X,Y,Z: the tool's start position (m), where the tour begins")
     pl.add_argument("--time-limit", type=float, default=0.3, help="seconds for the integer program (default 0.3; "
@@ -497,6 +500,7 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--confidence", type=float, help="probability at which a point counts as covered (learned models)")
     b.add_argument("--seed", type=int, default=0)
     b.add_argument("--slide", action="store_true", help="execute with the sponge sliding between waypoints")
+    b.add_argument("--strokes", action="store_true", help="plan greedy/ilp for sliding between presses (implies --slide)")
     b.add_argument("--quick", action="store_true", help="a small version (one plate placement) for tests")
     b.add_argument("--out", required=True, help="folder for results.json, table.md and the plot (resumes)")
     b.add_argument("--json", action="store_true", help="print one JSON object")

@@ -42,6 +42,7 @@ class BenchmarkSpec:
             whose every candidate is a simulated press.
         points: Cloud size.
         slide: Execute with the sponge sliding between waypoints (``execute(slide=True)``).
+        strokes: Plan greedy/ilp for sliding (``PlanSettings.strokes``); implies ``slide``.
     """
 
     dishes: tuple[str, ...] = ("bowl", "plate", "pan", "square")
@@ -58,6 +59,7 @@ class BenchmarkSpec:
     seed: int = 0
     paper_model: str | None = None
     slide: bool = False
+    strokes: bool = False
 
     def __post_init__(self):
         for p in self.planners:
@@ -129,13 +131,13 @@ def run_benchmark(spec: BenchmarkSpec, out: str | Path, log=print) -> list[dict]
                 settings = PlanSettings(planner=planner, target=spec.target, n_sets=spec.n_sets, seed=spec.seed + k,
                                         centres=spec.oracle_centres if model_name == "oracle" else spec.centres,
                                         confidence=None if model_name in ("rigid", "oracle") else spec.confidence,
-                                        fill_gaps=model_name != "oracle")
+                                        fill_gaps=model_name != "oracle", strokes=spec.strokes and planner != "paper" and model_name != "oracle")
                 try:
                     plan = plan_coverage(cloud, model, settings)
                 except InputError:  # the target is out of reach: cover every reachable point
                     settings = dataclasses.replace(settings, target=None)
                     plan = plan_coverage(cloud, model, settings)
-                run = execute(dish, cloud, plan.indices, plan.yaws, slide=spec.slide)
+                run = execute(dish, cloud, plan.indices, plan.yaws, slide=spec.slide or spec.strokes)
                 row = dict(dish=base.name, placement=k, model=model_name, planner=planner, waypoints=len(plan),
                            lower_bound=plan.lower_bound, predicted_coverage=round(plan.coverage, 5),
                            coverage=round(run.coverage, 5), failed_presses=int((~run.converged).sum()),

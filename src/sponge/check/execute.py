@@ -19,6 +19,7 @@ from sponge.perception.camera import PointCloud
 from sponge.sim.labels import LabelRule
 from sponge.sim.press import PressResult, PressSpec, press
 from sponge.sim.scene import PressScene, SimSpec
+from sponge.sim.slide import SurfaceGraph
 from sponge.sim.slide import slide as slide_to
 from sponge.sim.sponge_body import SpongeSpec
 
@@ -102,9 +103,11 @@ def execute(dish: Dish, cloud: PointCloud, indices, yaws, sponge: SpongeSpec = S
     failures, slide_failures = [], []
     length = 0.0
     previous: PressResult | None = None
+    graph = SurfaceGraph(cloud) if slide else None
     for k, (index, yaw) in enumerate(zip(indices, yaws)):
         if slide and previous is not None and previous.converged:
-            moved = slide_to(scene, cloud, previous.index, previous.yaw, int(index), float(yaw), spec, rule, speed)
+            moved = slide_to(scene, cloud, previous.index, previous.yaw, int(index), float(yaw), spec, rule, speed,
+                              graph=graph)
             result, swept[k] = moved.arrival, moved.swept
             slide_failures.append(moved.failure)
             length += moved.length

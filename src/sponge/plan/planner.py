@@ -11,7 +11,9 @@ from sponge.exceptions import InputError
 from sponge.model.base import ContactModel
 from sponge.perception.camera import PointCloud
 from sponge.plan.candidates import DEFAULT_YAWS_DEG, Candidates, candidates_at, fits, make_candidates
-from sponge.plan.cover import Cover, check_reachable, covered_by, greedy_cover, ilp_cover, random_covers
+from sponge.plan.cover import (Cover, check_reachable, covered_by, greedy_cover, ilp_cover, needed_points,
+                               random_covers)
+from sponge.plan.strokes import StrokePredictor, prune_with_strokes
 from sponge.plan.tour import path_length, routing_tour, two_opt
 from sponge.sim.press import PressSpec
 from sponge.sim.sponge_body import SpongeSpec
@@ -39,6 +41,9 @@ class PlanSettings:
             so points the model is unsure of get more than one press. None: a point is covered by a
             press whose probability reaches the model's own threshold (its F1-tuned decision). The
             paper planner always uses the threshold.
+        strokes: For greedy/ilp: the plan is for execution with the sponge sliding between presses
+            (``execute --slide``): what the slides are predicted to wipe counts toward coverage, and
+            presses that then add nothing are dropped (``plan/strokes.py``).
     """
 
     planner: str = "ilp"
@@ -50,12 +55,15 @@ class PlanSettings:
     seed: int = 0
     confidence: float | None = None
     fill_gaps: bool = True
+    strokes: bool = False
 
     def __post_init__(self):
         if self.confidence is not None and not 0 < self.confidence < 1:
             raise InputError(f"--confidence must be a probability in (0, 1), got {self.confidence}")
         if self.planner not in PLANNERS:
             raise InputError(f"unknown planner {self.planner!r}; use one of {', '.join(PLANNERS)}")
+        if self.strokes and self.planner == "paper":
+            raise InputError("--strokes needs --planner greedy or ilp (the paper planner plans isolated presses)")
         if self.centres < 1:
             raise InputError(f"--centres must be at least 1, got {self.centres}")
 
@@ -169,8 +177,17 @@ def plan_coverage(cloud: PointCloud, model: ContactModel, settings: PlanSettings
         tic = time.perf_counter()
         order = routing_tour(cloud.points[indices], start)
     timings["tour"] = time.perf_counter() - tic
-    timings["total"] = time.perf_counter() - began
     indices, yaws, maps = indices[order], yaws[order], maps[order]
+    if settings.strokes:
+        tic = time.perf_counter()
+        strokes = StrokePredictor(cloud, probabilities, strengths)
+        needed = None if settings.target is None else min(needed_points(settings.target, len(cloud)),
+                                                           int(covered.sum()))
+        kept, total = prune_with_strokes(indices, yaws, matrix[cover.rows[order]], strokes, need, needed)
+        indices, yaws, maps, covered = indices[kept], yaws[kept], maps[kept], total >= need - 1e-9
+        scored += strokes.maps
+        timings["strokes"] = time.perf_counter() - tic
+    timings["total"] = time.perf_counter() - began
     return Plan(indices=indices, yaws=yaws, maps=maps, covered=covered, counts=maps.sum(axis=0).astype(int),
                 lower_bound=lower_bound, candidates=int(scored), unreachable=unreachable,
                 path_length=path_length(cloud.points, indices, start),

@@ -41,60 +41,91 @@ class SlideResult:
     length: float
 
 
-def surface_path(cloud: PointCloud, start: int, end: int, spacing: float, neighbours: int = 8,
-                 normal_radius: float = 0.01) -> tuple[np.ndarray, np.ndarray]:
-    """Points and unit normals every ``spacing`` metres along the shortest path over the cloud.
+class SurfaceGraph:
+    """Shortest paths over a cloud's surface, through its k-nearest-neighbour graph (built once)."""
 
-    The path runs through the cloud's k-nearest-neighbour graph; normals are the cloud's normals
-    averaged within ``normal_radius`` of each path point, so the tool does not wobble with noise.
+    def __init__(self, cloud: PointCloud, neighbours: int = 8):
+        self.cloud = cloud
+        self.tree = cKDTree(cloud.points)
+        distance, nearest = self.tree.query(cloud.points, k=neighbours + 1)
+        rows = np.repeat(np.arange(len(cloud)), neighbours)
+        self.graph = csr_matrix((distance[:, 1:].ravel(), (rows, nearest[:, 1:].ravel())), shape=(len(cloud),) * 2)
+
+    def path(self, start: int, end: int, spacing: float, normal_radius: float = 0.01):
+        """Points and unit normals every ``spacing`` metres along the shortest path from start to end.
+
+        Normals are the cloud's normals averaged within ``normal_radius`` of each path point, so the
+        tool does not wobble with noise; at both ends they are the press frames' own.
+        """
+        cloud = self.cloud
+        _, predecessors = csgraph.dijkstra(self.graph, directed=False, indices=start, return_predecessors=True)
+        nodes = [end]
+        while nodes[-1] != start and predecessors[nodes[-1]] >= 0:
+            nodes.append(int(predecessors[nodes[-1]]))
+        if nodes[-1] != start:  # disconnected pieces of cloud: go straight
+            nodes = [end, start]
+        polyline = cloud.points[nodes[::-1]]
+        arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(polyline, axis=0), axis=1))])
+        samples = np.linspace(0.0, arc[-1], max(2, int(np.ceil(arc[-1] / spacing)) + 1))
+        points = np.stack([np.interp(samples, arc, polyline[:, i]) for i in range(3)], axis=1)
+        normals = np.zeros_like(points)
+        for k, around in enumerate(self.tree.query_ball_point(points, normal_radius)):
+            normals[k] = cloud.normals[around].sum(axis=0) if around else cloud.normals[self.tree.query(points[k])[1]]
+        normals[0], normals[-1] = cloud.normals[start], cloud.normals[end]
+        return points, normals / np.linalg.norm(normals, axis=1, keepdims=True)
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Course:
+    """Where the tool goes on a slide: (S, 3) points, (S, 3) normals and (S,) yaws, or why it lifts."""
+
+    points: np.ndarray
+    normals: np.ndarray
+    yaws: np.ndarray
+    lifted: str
+
+    @property
+    def length(self) -> float:
+        return float(np.linalg.norm(np.diff(self.points, axis=0), axis=1).sum())
+
+
+def slide_course(graph: SurfaceGraph, start: int, start_yaw: float, end: int, end_yaw: float, spacing: float,
+                 max_bend_deg: float = 45.0) -> Course:
+    """The course of a slide, sampled every ``spacing`` metres (shared by execution and planning).
+
+    A path that bends the tool by more than ``max_bend_deg`` within a centimetre (over a rim or an
+    edge) is not slid (``lifted`` says why): the tool lifts off and presses afresh, as a robot would.
+    The yaw turns evenly, the short way round modulo the sponge's half-turn symmetry.
     """
-    tree = cKDTree(cloud.points)
-    distance, nearest = tree.query(cloud.points, k=neighbours + 1)
-    rows = np.repeat(np.arange(len(cloud)), neighbours)
-    graph = csr_matrix((distance[:, 1:].ravel(), (rows, nearest[:, 1:].ravel())), shape=(len(cloud),) * 2)
-    _, predecessors = csgraph.dijkstra(graph, directed=False, indices=start, return_predecessors=True)
-    nodes = [end]
-    while nodes[-1] != start and predecessors[nodes[-1]] >= 0:
-        nodes.append(int(predecessors[nodes[-1]]))
-    if nodes[-1] != start:  # disconnected pieces of cloud: go straight
-        nodes = [end, start]
-    polyline = cloud.points[nodes[::-1]]
-    arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(polyline, axis=0), axis=1))])
-    samples = np.linspace(0.0, arc[-1], max(2, int(np.ceil(arc[-1] / spacing)) + 1))
-    points = np.stack([np.interp(samples, arc, polyline[:, i]) for i in range(3)], axis=1)
-    normals = np.zeros_like(points)
-    for k, around in enumerate(tree.query_ball_point(points, normal_radius)):
-        normals[k] = cloud.normals[around].sum(axis=0) if around else cloud.normals[tree.query(points[k])[1]]
-    normals[0], normals[-1] = cloud.normals[start], cloud.normals[end]  # exact press frames at both ends
-    return points, normals / np.linalg.norm(normals, axis=1, keepdims=True)
+    points, normals = graph.path(start, end, spacing)
+    span = max(1, int(round(0.01 / spacing)))
+    bend = np.degrees(np.arccos(np.clip(np.sum(normals[span:] * normals[:-span], axis=1), -1, 1)))
+    lifted = f"lifted: the path bends {bend.max():.0f} deg within 1 cm" if len(bend) and bend.max() > max_bend_deg else ""
+    turn = (end_yaw - start_yaw + np.pi / 2) % np.pi - np.pi / 2
+    return Course(points, normals, start_yaw + turn * np.linspace(0.0, 1.0, len(points)), lifted)
 
 
 def slide(scene: PressScene, cloud: PointCloud, start: int, start_yaw: float, end: int, end_yaw: float,
           spec: PressSpec = PressSpec(), rule: LabelRule = LabelRule(), speed: float = 0.05,
-          label_spacing: float = 0.002, max_bend_deg: float = 45.0) -> SlideResult:
+          label_spacing: float = 0.002, max_bend_deg: float = 45.0, graph: SurfaceGraph | None = None) -> SlideResult:
     """Slide from the press at (start, start_yaw), which ``scene`` holds settled, to (end, end_yaw).
 
-    A path that bends the tool by more than ``max_bend_deg`` within a centimetre (over a rim or an
-    edge) is not slid: the tool lifts off and presses afresh, as a robot would.
+    The tool follows ``slide_course``; a course that lifts is flown over and pressed afresh.
 
     Args:
         speed: Tool speed over the surface (m/s).
         label_spacing: Contact is labelled every this many metres of path.
+        graph: The cloud's ``SurfaceGraph``, when the caller slides over the same cloud many times.
     """
     began = time.perf_counter()
     m, d = scene.model, scene.data
     dt = m.opt.timestep
-    points, normals = surface_path(cloud, start, end, speed * dt)
-    length = float(np.linalg.norm(np.diff(points, axis=0), axis=1).sum())
-    span = max(1, int(round(0.01 / (speed * dt))))
-    bend = np.degrees(np.arccos(np.clip(np.sum(normals[span:] * normals[:-span], axis=1), -1, 1)))
-    if len(bend) and bend.max() > max_bend_deg:  # through the air instead: the straight way
+    course = slide_course(graph or SurfaceGraph(cloud), start, start_yaw, end, end_yaw, speed * dt, max_bend_deg)
+    if course.lifted:  # through the air instead: the straight way
         arrival = press(scene, cloud, end, end_yaw, spec, rule)
-        return SlideResult(np.zeros(len(cloud), dtype=bool), arrival,
-                           f"lifted: the path bends {bend.max():.0f} deg within 1 cm",
+        return SlideResult(np.zeros(len(cloud), dtype=bool), arrival, course.lifted,
                            float(np.linalg.norm(cloud.points[end] - cloud.points[start])))
-    turn = (end_yaw - start_yaw + np.pi / 2) % np.pi - np.pi / 2  # the short way, modulo a half turn
-    yaws = start_yaw + turn * np.linspace(0.0, 1.0, len(points))
+    points, normals, yaws, length = course.points, course.normals, course.yaws, course.length
     label_every = max(1, int(round(label_spacing / (speed * dt))))
     swept = np.zeros(len(cloud), dtype=bool)
     failure = ""
