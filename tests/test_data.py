@@ -73,6 +73,14 @@ def test_generation_is_the_same_for_any_worker_count_and_resumes(tmp_path):
     assert plate.presses["converged"].sum() == 5
     first = one.dishes["plate_00"]
     assert np.array_equal(plate.presses["index"][: first.count], first.presses["index"])
+    # A rerun that adds a dish says so in the file, beside the command that made it.
+    assert dataset_file.summary(more)["extensions"] == []
+    bowl = [(e, 1) for e in parse_dish_spec("bowl:1", 0, TRAIN)]
+    grown = generate(tmp_path / "two.h5", small_dishes(presses=5) + bowl, seed=3, config=SMALL, workers=2,
+                     progress=False, command=["sponge", "generate", "grow"])
+    extensions = dataset_file.summary(grown)["extensions"]
+    assert [e["added"] for e in extensions] == [["bowl_00"]] and extensions[0]["command"][-1] == "grow"
+    assert np.array_equal(grown.dishes["plate_00"].presses["index"], plate.presses["index"])
 
 
 def test_ray_executor_matches_local(tmp_path):

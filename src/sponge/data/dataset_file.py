@@ -3,8 +3,10 @@
 Layout (``h5py``; every dataset gzip-compressed)::
 
     /                           attrs: format, format_version, package_version, created, seed,
-                                       command (JSON list), settings (JSON: sponge, sim, press,
-                                       label rule, camera, points, force/young ranges), failure_codes
+                                       command (JSON list), extensions (JSON list of {at, command,
+                                       added}: reruns that added dishes), settings (JSON: sponge,
+                                       sim, press, label rule, camera, points, force/young ranges),
+                                       failure_codes
     /dishes/<key>/              attrs: role ("train"/"heldout"), source (JSON), name, target_presses,
                                        point_area, camera_position
         points   (N, 3) f4      the cloud, dish frame, metres
@@ -232,6 +234,7 @@ def summary(dataset: ContactDataset) -> dict:
         "settings": dataset.settings,
         "seed": int(dataset.attrs["seed"]),
         "command": json.loads(dataset.attrs["command"]),
+        "extensions": json.loads(dataset.attrs.get("extensions", "[]")),
         "package_version": dataset.attrs["package_version"],
         "created": dataset.attrs["created"],
     }

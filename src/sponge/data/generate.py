@@ -193,11 +193,13 @@ def generate(
 
     states: dict[str, _DishState] = {}
     entries: dict[str, DishEntry] = {}
+    added = []
     for entry, target in dishes:
         record = dataset.dishes.get(entry.key)
         if record is None:
             record = _new_record(entry, target, config)
             dataset.dishes[entry.key] = record
+            added.append(entry.key)
         else:
             fresh_source = entry.build().source
             if json.dumps(record.source, sort_keys=True) != json.dumps(fresh_source, sort_keys=True):
@@ -206,6 +208,9 @@ def generate(
             record.target_presses = max(record.target_presses, target)
         states[entry.key] = _DishState(record)
         entries[entry.key] = entry
+    if added and path.exists():  # the file grows: say by which command, beside the one that made it
+        dataset.attrs["extensions"] = json.dumps(json.loads(dataset.attrs.get("extensions", "[]")) + [
+            {"at": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), "command": command or [], "added": added}])
     dataset_file.save(dataset, path)
 
     pool = make_executor(executor, workers, ray_address)

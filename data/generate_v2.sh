@@ -1,0 +1,13 @@
+#!/usr/bin/env bash
+# Regenerates (or resumes) data/contact_v2.h5: the reference dataset's 16 dishes and 10 more training
+# dishes (same seed, same held-out dishes, so held-out figures compare with contact_v1).
+# It was made by running this command on a copy of data/contact_v1.h5; from scratch it makes the same
+# presses for the first 16 dishes (the generator is deterministic per dish), in about 1.5 h.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+OBJECTS=${SPONGE_OBJECTS:-../shared/objects}
+[ -e data/contact_v2.h5 ] || cp data/contact_v1.h5 data/contact_v2.h5
+exec .venv/bin/sponge generate \
+  --dishes "bowl:6,plate:6,pan:4,square:4,$OBJECTS/bowl_ycb.obj,$OBJECTS/plate_ycb.obj" --up-axis y \
+  --presses 300 --heldout bowl:1,plate:1,pan:1,square:1 --heldout-presses 60 \
+  --workers 2 --seed 0 --out data/contact_v2.h5 "$@"
