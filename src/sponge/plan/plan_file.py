@@ -11,10 +11,11 @@ the dish frame: the frame of the cloud the plan was made on, Z up):
 - ``cloud``: ``points`` and ``normals`` (N x 3), ``camera_position``, ``point_area`` (m^2 per point).
 - ``sponge``: the sponge spec; ``press``: the press spec (``force`` N, ...).
 - ``model``: ``name`` and ``path`` ("default" is the bundled model) and its card's ``arch``/``dataset``.
-- ``settings``: the planner settings (planner, target, centres, yaws, seed, ...); ``start``: the start
-  position or null.
-- ``summary``: ``waypoints``, ``predicted_coverage`` (fraction of cloud points in at least one
-  predicted map), ``path_length_m`` (open path between press points), ``lower_bound`` (fewest presses
+- ``settings``: the planner settings (planner, target, centres, yaws, seed, confidence, strokes, ...);
+  ``start``: the start position or null. A plan with ``strokes`` true is made to be executed sliding.
+- ``summary``: ``waypoints``, ``predicted_coverage`` (fraction of cloud points the plan covers by
+  its own rule: in a predicted map, or touched with probability ``confidence`` by the presses, and
+  with ``strokes`` by the slides between them too), ``path_length_m`` (open path between press points), ``lower_bound`` (fewest presses
   possible for the target with these candidates, or null), ``candidates``, ``unreachable_points``,
   ``plan_time_s`` and per-stage ``timings``.
 - ``waypoints``: in visiting order, each with ``cloud_index``, ``position`` (the press point),
