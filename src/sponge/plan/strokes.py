@@ -5,9 +5,10 @@ next, along the course ``sim.slide.slide_course`` lays out (the shortest way ove
 yaw turning evenly, lifted over sharp bends). What it touches on the way is predicted with the same
 contact model, as presses every ``spacing`` metres along that course, and a point swept by a stroke
 counts toward coverage with the strength of its most confident press along it, its probability
-scaled by ``trust``: a slide can fail (the sheared sponge goes unstable over a curve and the robot
-lifts off; 2 of 8 slides on the built-in plate, BENCHMARKS.md), while where one holds the model's
-stroke contact is 0.8-1.0 precise and finds 0.6-0.85 of what the sponge really wipes.
+scaled by ``trust``: a slide can stop early (the sheared sponge goes unstable and the robot lifts
+off: 16 of 43 slides of a 44-press plan on the built-in plate, most of them after part of the way),
+while where a slide holds, the predicted stroke contact is 0.8-1.0 precise and finds 0.6-0.85 of
+what the sponge really wipes (NOTES.md).
 
 Pruning then goes through the presses, those that cover fewest points alone first, and removes a
 press when the plan still covers the target without it and with the stroke that now joins its
