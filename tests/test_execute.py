@@ -96,7 +96,8 @@ def test_sliding_between_two_presses_wipes_the_band_between_them():
     reach = np.hypot(0.056, 0.039) + 0.01  # the sponge's half diagonal and a margin
     swept_points = cloud.points[slid.swept[1]]
     assert np.all(np.abs(swept_points[:, 1]) < reach) and np.all(np.abs(swept_points[:, 0]) < 0.06 + reach)
-    assert slid.path_length == pytest.approx(0.12, rel=0.1)
+    straight = np.linalg.norm(cloud.points[b] - cloud.points[a])  # ~12 cm over the flat floor
+    assert straight - 1e-9 <= slid.path_length <= 1.05 * straight
 
 
 @pytest.mark.parametrize("args,needle", [
