@@ -177,7 +177,8 @@ def test_plan_cli_writes_plan_picture_and_view(tmp_path):
 def test_strokes_make_the_presses_between_two_ends_of_a_straight_line_redundant():
     cloud = grid_cloud(0.0, step=0.004, half=0.16)
     model = RigidFootprint()
-    line = [int(np.argmin(np.linalg.norm(cloud.points - [x, 0, 0], axis=1))) for x in (-0.12, 0, 0.12)]  # footprints 11.2 cm long: no overlap
+    # Footprints 11.2 cm long, 12 cm apart: no overlap.
+    line = [int(np.argmin(np.linalg.norm(cloud.points - [x, 0, 0], axis=1))) for x in (-0.12, 0, 0.12)]
     yaws = np.zeros(len(line))
     presses = model.predict(cloud, line, yaws)
 

@@ -131,7 +131,8 @@ def run_benchmark(spec: BenchmarkSpec, out: str | Path, log=print) -> list[dict]
                 settings = PlanSettings(planner=planner, target=spec.target, n_sets=spec.n_sets, seed=spec.seed + k,
                                         centres=spec.oracle_centres if model_name == "oracle" else spec.centres,
                                         confidence=None if model_name in ("rigid", "oracle") else spec.confidence,
-                                        fill_gaps=model_name != "oracle", strokes=spec.strokes and planner != "paper" and model_name != "oracle")
+                                        fill_gaps=model_name != "oracle",
+                                        strokes=spec.strokes and planner != "paper" and model_name != "oracle")
                 try:
                     plan = plan_coverage(cloud, model, settings)
                 except InputError:  # the target is out of reach: cover every reachable point

@@ -15,9 +15,9 @@ the dish frame: the frame of the cloud the plan was made on, Z up):
   ``start``: the start position or null. A plan with ``strokes`` true is made to be executed sliding.
 - ``summary``: ``waypoints``, ``predicted_coverage`` (fraction of cloud points the plan covers by
   its own rule: in a predicted map, or touched with probability ``confidence`` by the presses, and
-  with ``strokes`` by the slides between them too), ``path_length_m`` (open path between press points), ``lower_bound`` (fewest presses
-  possible for the target with these candidates, or null), ``candidates``, ``unreachable_points``,
-  ``plan_time_s`` and per-stage ``timings``.
+  with ``strokes`` by the slides between them too), ``path_length_m`` (open path between press
+  points), ``lower_bound`` (fewest presses possible for the target with these candidates, or null),
+  ``candidates``, ``unreachable_points``, ``plan_time_s`` and per-stage ``timings``.
 - ``waypoints``: in visiting order, each with ``cloud_index``, ``position`` (the press point),
   ``normal`` (unit, out of the surface: the tool approaches along -normal), ``yaw_deg`` (the sponge's
   long side turned about the normal from the dish x axis carried onto the tangent plane),

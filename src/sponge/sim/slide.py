@@ -100,7 +100,8 @@ def slide_course(graph: SurfaceGraph, start: int, start_yaw: float, end: int, en
     points, normals = graph.path(start, end, spacing)
     span = max(1, int(round(0.01 / spacing)))
     bend = np.degrees(np.arccos(np.clip(np.sum(normals[span:] * normals[:-span], axis=1), -1, 1)))
-    lifted = f"lifted: the path bends {bend.max():.0f} deg within 1 cm" if len(bend) and bend.max() > max_bend_deg else ""
+    too_sharp = len(bend) and bend.max() > max_bend_deg
+    lifted = f"lifted: the path bends {bend.max():.0f} deg within 1 cm" if too_sharp else ""
     turn = (end_yaw - start_yaw + np.pi / 2) % np.pi - np.pi / 2
     return Course(points, normals, start_yaw + turn * np.linspace(0.0, 1.0, len(points)), lifted)
 
