@@ -65,11 +65,6 @@ def patch_batch(cloud_points, cloud_normals, indices, yaws, half_width: float):
     return feats, mask, np.split(cols, np.cumsum(counts)[:-1])
 
 
-def half_turn(features: torch.Tensor) -> torch.Tensor:
-    """The same patch seen by the sponge turned half a turn: x, y and their normal components negated."""
-    return features * features.new_tensor([-1.0, -1.0, 1.0, -1.0, -1.0, 1.0, 1.0])
-
-
 def _conv(cin: int, cout: int, stride: int = 1) -> nn.Sequential:
     return nn.Sequential(nn.Conv2d(cin, cout, 3, stride=stride, padding=1), nn.BatchNorm2d(cout), nn.ReLU())
 
