@@ -195,8 +195,8 @@ class LearnedContact(ContactModel):
                     out[k, crop] = probs[row, : len(crop)]
                 continue
             if self.config.arch == "paper":
-                feats = np.stack([paper_inputs(cloud.points, cloud.normals, indices[k], yaws[k], self.config.coord_scale)
-                                  for k in chunk])
+                scale = self.config.coord_scale
+                feats = np.stack([paper_inputs(cloud.points, cloud.normals, indices[k], yaws[k], scale) for k in chunk])
                 mask = np.ones(feats.shape[:2], dtype=bool)
                 out[start:start + len(chunk)] = self._probabilities(feats, mask)
                 continue
