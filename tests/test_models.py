@@ -3,6 +3,7 @@ import json
 import numpy as np
 import pytest
 import torch
+import torch.nn.functional as F
 from conftest import random_upward_normal
 
 from sponge.cli import main
@@ -11,6 +12,7 @@ from sponge.data.generate import GenerateConfig, generate
 from sponge.data.jobs import TRAIN, parse_dish_spec
 from sponge.model.base import contact_metrics
 from sponge.model.evaluate import yaw_after_transform
+from sponge.model.heightmap import bilinear_upsample
 from sponge.model.nets import LearnedContact, NetConfig, build_net, load_model
 from sponge.model.rigid import RigidFootprint
 from sponge.model.train import contact_kept_subsample, mirrored, train
@@ -65,6 +67,20 @@ def test_bfloat16_inference_keeps_the_maps(bowl_cloud):
     p32, p16 = exact.predict(bowl_cloud, indices, yaws), fast.predict(bowl_cloud, indices, yaws)
     assert np.abs(p32 - p16).mean() < 2e-3
     assert ((p32 >= exact.threshold) == (p16 >= exact.threshold)).mean() > 0.995
+
+
+def test_inference_net_gives_the_trained_nets_maps(bowl_cloud):
+    rng = np.random.default_rng(5)
+    indices, yaws = rng.integers(0, len(bowl_cloud), 16), rng.uniform(-1.5, 1.5, 16)
+    model = load_model("default")
+    model.bf16 = False
+    fused = model.predict(bowl_cloud, indices, yaws)
+    assert not any(isinstance(m, torch.nn.BatchNorm2d) for m in model.inference_net.modules())
+    model.inference_net = model.net  # as trained: batch norms apart
+    assert np.abs(fused - model.predict(bowl_cloud, indices, yaws)).max() < 1e-4
+    maps = torch.randn(3, 5, 9, 9)
+    assert torch.allclose(bilinear_upsample(maps, 17), F.interpolate(maps, size=(17, 17), mode="bilinear", align_corners=True),
+                          atol=1e-5)
 
 
 @pytest.mark.parametrize("backbone", ["heightmap", "pointnet"])

@@ -13,9 +13,10 @@ from sponge.model.rigid import RigidFootprint
 from sponge.perception.camera import capture
 from sponge.perception.cloud_io import cloud_from_points
 from sponge.plan.candidates import fits
-from sponge.plan.cover import greedy_cover, ilp_cover, random_covers
+from sponge.plan.cover import covered_by, greedy_cover, ilp_cover, random_covers
 from sponge.plan.plan_file import cloud_from_record, plan_record, read_plan, write_json
 from sponge.plan.planner import PlanSettings, plan_coverage
+from sponge.plan.shorten import shorten_tour
 from sponge.plan.strokes import StrokePredictor, prune_with_strokes
 from sponge.plan.tour import path_length, routing_tour, two_opt
 from sponge.sim.frames import tool_rotation
@@ -65,6 +66,31 @@ def test_two_opt_and_routing_find_the_straight_line():
     order = routing_tour(shuffled, start)
     assert shuffled[order[0], 0] == pytest.approx(1.0)
     assert path_length(shuffled, order, start) == pytest.approx(1.2)
+
+
+def test_shorten_drops_a_redundant_press_and_swaps_a_far_one_for_its_near_twin():
+    # Ten points on a line; A and its far twin C cover 0-4, B covers 5-9, D covers 3-6.
+    cover = np.zeros((4, 10))
+    cover[0, :5] = cover[2, :5] = cover[1, 5:] = cover[3, 3:7] = 1
+    positions = np.array([[0.2, 0, 0], [0.7, 0, 0], [5.0, 5.0, 0], [0.45, 0, 0]])
+    rows = shorten_tour(cover, [2, 1, 3], positions, needed=10)
+    assert sorted(rows) == [0, 1]
+    assert path_length(positions, rows) == pytest.approx(0.5)
+
+
+def test_shorten_keeps_the_target_and_never_lengthens_the_tour():
+    rng = np.random.default_rng(1)
+    points, positions = rng.uniform(0, 1, (400, 3)), rng.uniform(0, 1, (150, 3))
+    points[:, 2] = positions[:, 2] = 0
+    strength = (np.linalg.norm(positions[:, None] - points[None], axis=2) < 0.2).astype(float)
+    rows = greedy_cover(strength, 0.95).rows
+    needed = int(np.ceil(0.95 * 400))
+    start = np.array([0.0, 0.0, 0.0])
+    short = shorten_tour(strength, rows, positions, needed, start=start)
+    assert len(short) <= len(rows) and len(set(short)) == len(short)
+    assert covered_by(strength, short).sum() >= needed
+    before = path_length(positions, rows[routing_tour(positions[rows], start)], start)
+    assert path_length(positions, short, start) < before
 
 
 @pytest.fixture(scope="module")

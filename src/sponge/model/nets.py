@@ -14,6 +14,7 @@
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import json
 import os
@@ -26,7 +27,7 @@ from torch import nn
 
 from sponge.exceptions import InputError
 from sponge.model.base import ContactModel
-from sponge.model.heightmap import HeightmapNet, patch_batch
+from sponge.model.heightmap import HeightmapNet, fuse_batch_norms, patch_batch
 from sponge.perception.camera import PointCloud
 from sponge.sim.frames import tool_rotation
 
@@ -170,6 +171,9 @@ class LearnedContact(ContactModel):
 
     def __init__(self, net: nn.Module, config: NetConfig, card: dict | None = None, bf16: bool | None = None):
         self.net = net.eval()
+        # What predicts: the same net with its batch norms folded into the convolutions (``self.net``
+        # stays as trained, for saving).
+        self.inference_net = fuse_batch_norms(copy.deepcopy(self.net)) if config.heightmap else self.net
         self.config = config
         self.card = card or {}
         self.name = config.arch
@@ -178,7 +182,7 @@ class LearnedContact(ContactModel):
 
     def _probabilities(self, features: np.ndarray, mask: np.ndarray) -> np.ndarray:
         with torch.autocast("cpu", dtype=torch.bfloat16, enabled=self.bf16):
-            logits = self.net(torch.from_numpy(features), torch.from_numpy(mask))
+            logits = self.inference_net(torch.from_numpy(features), torch.from_numpy(mask))
         return torch.sigmoid(logits.float()).numpy()
 
     @torch.no_grad()

@@ -19,7 +19,12 @@ from scipy import optimize, sparse
 
 from sponge.exceptions import InputError
 
-_EPS = 1e-9
+_EPS = 1e-9  # strengths are sums of floats: a point whose presses add up to ``need`` is covered
+
+
+def reaches(total: np.ndarray, need: float) -> np.ndarray:
+    """Where summed strengths ``total`` reach ``need`` (bool, same shape)."""
+    return total >= need - _EPS
 
 
 @dataclasses.dataclass(frozen=True)
@@ -52,7 +57,7 @@ def needed_points(target: float | None, n_points: int) -> int:
 
 def covered_by(matrix: np.ndarray, rows, need: float = 1.0) -> np.ndarray:
     """(N,) bool points the ``rows`` of a coverage matrix cover together."""
-    return np.asarray(matrix, dtype=float)[np.asarray(rows, dtype=int)].sum(axis=0) >= need - _EPS
+    return reaches(np.asarray(matrix, dtype=float)[np.asarray(rows, dtype=int)].sum(axis=0), need)
 
 
 def check_reachable(matrix: np.ndarray, target: float | None, need: float = 1.0) -> int:
@@ -79,13 +84,13 @@ def greedy_cover(matrix: np.ndarray, target: float | None = 1.0, need: float = 1
     strength = np.asarray(matrix, dtype=float)
     have = np.zeros(strength.shape[1])
     rows: list[int] = []
-    while (have >= need - _EPS).sum() < needed:
+    while reaches(have, need).sum() < needed:
         gains = np.minimum(strength, np.maximum(need - have, 0.0)).sum(axis=1)
         gains[rows] = -1.0  # a press repeated adds nothing real
         row = int(np.argmax(gains))
         rows.append(row)
         have += strength[row]
-    return Cover(np.array(rows, dtype=int), have >= need - _EPS, None, False, time.perf_counter() - began)
+    return Cover(np.array(rows, dtype=int), reaches(have, need), None, False, time.perf_counter() - began)
 
 
 def ilp_cover(matrix: np.ndarray, target: float | None = 1.0, time_limit: float = 0.3, need: float = 1.0) -> Cover:

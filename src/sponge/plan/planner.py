@@ -11,8 +11,8 @@ from sponge.exceptions import InputError
 from sponge.model.base import ContactModel
 from sponge.perception.camera import PointCloud
 from sponge.plan.candidates import DEFAULT_YAWS_DEG, Candidates, candidates_at, fits, make_candidates
-from sponge.plan.cover import (Cover, check_reachable, covered_by, greedy_cover, ilp_cover, needed_points,
-                               random_covers)
+from sponge.plan.cover import Cover, check_reachable, covered_by, greedy_cover, ilp_cover, random_covers, reaches
+from sponge.plan.shorten import shorten_tour
 from sponge.plan.strokes import StrokePredictor, prune_with_strokes
 from sponge.plan.tour import path_length, routing_tour, two_opt
 from sponge.sim.press import PressSpec
@@ -44,6 +44,8 @@ class PlanSettings:
         strokes: For greedy/ilp: the plan is for execution with the sponge sliding between presses
             (``execute --slide``): what the slides are predicted to wipe counts toward coverage, and
             presses that then add nothing are dropped (``plan/strokes.py``).
+        shorten: For greedy/ilp: drop redundant presses and swap presses for nearer ones that keep
+            the target covered, for a shorter tour (``plan/shorten.py``); off: the solver's cover as is.
     """
 
     planner: str = "ilp"
@@ -56,6 +58,7 @@ class PlanSettings:
     confidence: float | None = None
     fill_gaps: bool = True
     strokes: bool = False
+    shorten: bool = True
 
     def __post_init__(self):
         if self.confidence is not None and not 0 < self.confidence < 1:
@@ -167,24 +170,26 @@ def plan_coverage(cloud: PointCloud, model: ContactModel, settings: PlanSettings
         timings["predict"] = time.perf_counter() - tic
         matrix = strengths(probs)
         unreachable = np.flatnonzero(~covered_by(matrix, np.arange(len(matrix)), need))
-        check_reachable(matrix, settings.target, need)
+        needed = check_reachable(matrix, settings.target, need)
         cover: Cover = (ilp_cover(matrix, settings.target, settings.time_limit, need) if settings.planner == "ilp"
                         else greedy_cover(matrix, settings.target, need))
         timings["cover"] = cover.solve_time
-        indices, yaws = candidates.indices[cover.rows], candidates.yaws[cover.rows]
-        maps, covered = probs[cover.rows] >= model.threshold, cover.covered
-        lower_bound, scored = cover.lower_bound, len(candidates)
         tic = time.perf_counter()
-        order = routing_tour(cloud.points[indices], start)
+        positions = cloud.points[candidates.indices]
+        rows = (shorten_tour(matrix, cover.rows, positions, needed, need, start) if settings.shorten
+                else cover.rows[routing_tour(positions[cover.rows], start)])
+        indices, yaws = candidates.indices[rows], candidates.yaws[rows]
+        maps, covered = probs[rows] >= model.threshold, covered_by(matrix, rows, need)
+        lower_bound, scored = cover.lower_bound, len(candidates)
+        order = np.arange(len(rows))
     timings["tour"] = time.perf_counter() - tic
     indices, yaws, maps = indices[order], yaws[order], maps[order]
     if settings.strokes:
         tic = time.perf_counter()
         strokes = StrokePredictor(cloud, probabilities, strengths)
-        needed = None if settings.target is None else min(needed_points(settings.target, len(cloud)),
-                                                           int(covered.sum()))
-        kept, total = prune_with_strokes(indices, yaws, matrix[cover.rows[order]], strokes, need, needed)
-        indices, yaws, maps, covered = indices[kept], yaws[kept], maps[kept], total >= need - 1e-9
+        needed = None if settings.target is None else min(needed, int(covered.sum()))
+        kept, total = prune_with_strokes(indices, yaws, matrix[rows], strokes, need, needed)
+        indices, yaws, maps, covered = indices[kept], yaws[kept], maps[kept], reaches(total, need)
         scored += strokes.maps
         timings["strokes"] = time.perf_counter() - tic
     timings["total"] = time.perf_counter() - began

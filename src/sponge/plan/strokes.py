@@ -20,9 +20,8 @@ from __future__ import annotations
 import numpy as np
 
 from sponge.perception.camera import PointCloud
+from sponge.plan.cover import reaches
 from sponge.sim.slide import SurfaceGraph, slide_course
-
-_EPS = 1e-9
 
 
 class StrokePredictor:
@@ -86,17 +85,17 @@ def prune_with_strokes(indices, yaws, press_strengths: np.ndarray, strokes: Stro
     strokes.prefetch([ends(a, b) for a, b in zip(keep[:-1], keep[1:])])
     legs = [stroke(a, b) for a, b in zip(keep[:-1], keep[1:])]
     total = press_strengths.sum(axis=0) + (np.sum(legs, axis=0) if legs else 0.0)
-    required = total >= need - _EPS if needed is None else None
+    required = reaches(total, need) if needed is None else None
 
     def enough(strength) -> bool:
-        covered = strength >= need - _EPS
+        covered = reaches(strength, need)
         return bool(covered[required].all()) if needed is None else int(covered.sum()) >= needed
 
     for _ in range(passes):
         removed = False
         strokes.prefetch([ends(a, b) for a, b in zip(keep[:-2], keep[2:])])  # the strokes that may replace a press
-        covered = total >= need - _EPS
-        alone = ((total - press_strengths < need - _EPS) & covered).sum(axis=1)  # points only this press holds
+        covered = reaches(total, need)
+        alone = (~reaches(total - press_strengths, need) & covered).sum(axis=1)  # points only this press holds
         for press in sorted(keep, key=lambda p: alone[p]):
             if len(keep) == 1:
                 break
