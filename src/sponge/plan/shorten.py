@@ -46,18 +46,27 @@ def shorten_tour(strength: np.ndarray, rows, positions: np.ndarray, needed: int,
             ends = [positions[rows[k - 1]]] if k > 0 else ([np.asarray(start, float)] if start is not None else [])
             if k + 1 < len(rows):
                 ends.append(positions[rows[k + 1]])
-            detour = sum(np.linalg.norm(positions - end, axis=1) for end in ends)
-            detour_now = detour[rows[k]] if len(ends) else 0.0
-            if len(ends):
-                keeps = reaches(without[None] + strength, need).sum(axis=1) >= needed
-                keeps[rows] = False  # a press repeated adds nothing real
-                detour = np.where(keeps, detour, np.inf)
-                best = int(np.argmin(detour))
-                if detour[best] < detour_now - 1e-4:  # 0.1 mm: no churn over ties
-                    rows[k], have, changed = best, without + strength[best], True
+            if ends:
+                swap = _nearest_swap(strength, rows, positions, ends, k, without, needed, need)
+                if swap is not None:
+                    rows[k], have, changed = swap, without + strength[swap], True
             k += 1
         rows = rows[two_opt(positions[rows], start)]
         if not changed:
             break
     routed = rows[routing_tour(positions[rows], start)]
     return routed if path_length(positions, routed, start) < path_length(positions, rows, start) else rows
+
+
+def _nearest_swap(strength, rows, positions, ends, k: int, without, needed: int, need: float, block: int = 64):
+    """The candidate with the least detour between ``ends`` that, in place of ``rows[k]``, keeps the cover."""
+    detour = sum(np.linalg.norm(positions - end, axis=1) for end in ends)
+    closer = np.flatnonzero(detour < detour[rows[k]] - 1e-4)  # 0.1 mm: no churn over ties
+    closer = closer[~np.isin(closer, rows)]  # a press repeated adds nothing real
+    closer = closer[np.argsort(detour[closer], kind="stable")]
+    for begin in range(0, len(closer), block):  # nearest first: most swaps are decided in the first block
+        trial = closer[begin:begin + block]
+        keeps = reaches(without[None] + strength[trial], need).sum(axis=1) >= needed
+        if keeps.any():
+            return int(trial[np.argmax(keeps)])
+    return None
