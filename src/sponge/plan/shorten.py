@@ -35,6 +35,7 @@ def shorten_tour(strength: np.ndarray, rows, positions: np.ndarray, needed: int,
     have = strength[rows].sum(axis=0)
     if int(reaches(have, need).sum()) < needed:
         raise ValueError("the rows given do not cover the points needed")
+    tightened = False
     for _ in range(rounds):
         changed = False
         k = 0
@@ -52,8 +53,11 @@ def shorten_tour(strength: np.ndarray, rows, positions: np.ndarray, needed: int,
                     rows[k], have, changed = swap, without + strength[swap], True
             k += 1
         rows = rows[two_opt(positions[rows], start)]
+        tightened |= changed
         if not changed:
             break
+    if not tightened:  # still the routed tour of the start
+        return rows
     routed = rows[routing_tour(positions[rows], start)]
     return routed if path_length(positions, routed, start) < path_length(positions, rows, start) else rows
 
