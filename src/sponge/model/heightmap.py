@@ -146,7 +146,7 @@ class HeightmapNet(nn.Module):
         return channels.reshape(b, g, g, GRID_CHANNELS).permute(0, 3, 1, 2).contiguous(), top[flat]
 
     def unet(self, grid: torch.Tensor) -> torch.Tensor:
-        e1 = self.enc1(grid.contiguous(memory_format=torch.channels_last))  # the layout oneDNN convolves fastest
+        e1 = self.enc1(grid)
         e2 = self.enc2(e1)
         e3 = self.enc3(e2)
         d2 = self.dec2(torch.cat([bilinear_upsample(e3, e2.shape[-1]), e2], 1))
