@@ -72,7 +72,7 @@ def _conv(cin: int, cout: int, stride: int = 1) -> nn.Sequential:
 def bilinear_upsample(x: torch.Tensor, size: int) -> torch.Tensor:
     """Bilinear resize (align_corners=True) of a square map as two small matrix products.
 
-    The same numbers as ``F.interpolate``, but on a CPU 3x faster for these small maps, in bfloat16 too.
+    The same numbers as ``F.interpolate``, but 2-3x faster on a CPU for these small maps, in bfloat16 too.
     """
     n = x.shape[-1]
     where = torch.linspace(0, n - 1, size)

@@ -7,7 +7,7 @@ press is dropped if the rest still covers the target, or else replaced by the ca
 the target covered and adds the least detour between its tour neighbours; the order is then polished
 by 2-opt, and the rounds repeat until nothing changes. The press count never grows and the coverage
 never falls below the target; only the tour gets shorter (on the built-in plate 45 -> 41 presses and
-1.19 -> 1.00 m, BENCHMARKS.md).
+1.19 -> 0.99 m, BENCHMARKS.md).
 """
 
 from __future__ import annotations
