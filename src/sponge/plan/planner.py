@@ -159,6 +159,7 @@ def plan_coverage(cloud: PointCloud, model: ContactModel, settings: PlanSettings
         lower_bound, unreachable = None, np.zeros(0, dtype=int)
         tic = time.perf_counter()
         order = two_opt(cloud.points[indices], start)
+        indices, yaws, maps = indices[order], yaws[order], maps[order]
     else:
         candidates = make_candidates(cloud, settings.centres, settings.yaws_deg, sponge, spec, settings.seed)
         timings["candidates"] = time.perf_counter() - began
@@ -174,16 +175,14 @@ def plan_coverage(cloud: PointCloud, model: ContactModel, settings: PlanSettings
         cover: Cover = (ilp_cover(matrix, settings.target, settings.time_limit, need) if settings.planner == "ilp"
                         else greedy_cover(matrix, settings.target, need))
         timings["cover"] = cover.solve_time
-        tic = time.perf_counter()
+        tic = time.perf_counter()  # the tour: rows come back in visiting order
         positions = cloud.points[candidates.indices]
         rows = (shorten_tour(matrix, cover.rows, positions, needed, need, start) if settings.shorten
                 else cover.rows[routing_tour(positions[cover.rows], start)])
         indices, yaws = candidates.indices[rows], candidates.yaws[rows]
         maps, covered = probs[rows] >= model.threshold, covered_by(matrix, rows, need)
         lower_bound, scored = cover.lower_bound, len(candidates)
-        order = np.arange(len(rows))
     timings["tour"] = time.perf_counter() - tic
-    indices, yaws, maps = indices[order], yaws[order], maps[order]
     if settings.strokes:
         tic = time.perf_counter()
         strokes = StrokePredictor(cloud, probabilities, strengths)
