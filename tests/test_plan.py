@@ -13,7 +13,7 @@ from sponge.model.rigid import RigidFootprint
 from sponge.perception.camera import capture
 from sponge.perception.cloud_io import cloud_from_points
 from sponge.plan.candidates import fits
-from sponge.plan.cover import covered_by, greedy_cover, ilp_cover, random_covers
+from sponge.plan.cover import check_reachable, covered_by, greedy_cover, ilp_cover, random_covers
 from sponge.plan.plan_file import cloud_from_record, plan_record, read_plan, write_json
 from sponge.plan.planner import PlanSettings, plan_coverage
 from sponge.plan.shorten import shorten_tour
@@ -53,6 +53,17 @@ def test_partial_target_and_unreachable_target():
     assert len(ilp_cover(sets, 0.5).rows) == 1
     cover = ilp_cover(sets, None)  # every reachable point
     assert cover.covered.sum() == 19 and len(cover.rows) == 2
+
+
+def test_out_of_reach_target_stops_or_falls_back_to_max_or_its_share_of_the_reachable():
+    sets = _matrix([range(0, 50), range(50, 80)], 100)  # 80 of 100 points reachable
+    with pytest.raises(InputError, match="best reachable is 0.8000.*--out-of-reach scale"):
+        check_reachable(sets, 0.9)
+    assert check_reachable(sets, 0.9, out_of_reach="max") == 80
+    assert check_reachable(sets, 0.9, out_of_reach="scale") == 72  # 0.9 of the 80
+    assert check_reachable(sets, 0.5, out_of_reach="scale") == 50  # in reach: the target as asked
+    with pytest.raises(InputError, match="unknown --out-of-reach"):
+        check_reachable(sets, 0.9, out_of_reach="most")
 
 
 def test_two_opt_and_routing_find_the_straight_line():
@@ -272,6 +283,23 @@ def test_unreachable_target_names_the_best_reachable(capsys, tmp_path):
     err = capsys.readouterr().err
     assert code == 2 and "best reachable" in err and "--target max" in err
     assert not (tmp_path / "o").exists()
+
+
+def test_scaled_target_plans_its_share_of_the_reachable_points_with_no_more_presses(plate_cloud):
+    class HalfBlind(RigidFootprint):  # never predicts contact on the far side of the plate: out of reach
+        def predict(self, cloud, indices, yaws):
+            return super().predict(cloud, indices, yaws) * (cloud.points[:, 0] < 0.05)
+
+    model = HalfBlind()
+    full = plan_coverage(plate_cloud, model, PlanSettings(planner="greedy", target=1.0, centres=48,
+                                                          out_of_reach="max"))
+    scaled = plan_coverage(plate_cloud, model, PlanSettings(planner="greedy", target=0.9, centres=48,
+                                                            out_of_reach="scale"))
+    reachable = len(plate_cloud) - len(full.unreachable)
+    assert reachable < 0.9 * len(plate_cloud)
+    assert full.target_used is None and full.covered.sum() == reachable
+    assert scaled.target_used == pytest.approx(np.ceil(0.9 * reachable) / len(plate_cloud))
+    assert scaled.covered.sum() >= 0.9 * reachable and len(scaled) <= len(full)
 
 
 def test_confident_cover_presses_uncertain_points_twice():

@@ -238,7 +238,7 @@ def cmd_plan(args) -> int:
     settings = PlanSettings(planner=args.planner, target=_target(args.target), centres=args.centres,
                             yaws_deg=yaws, seed=args.seed,
                             time_limit=_positive(args.time_limit, "--time-limit", "seconds"),
-                            confidence=args.confidence, strokes=args.strokes)
+                            confidence=args.confidence, strokes=args.strokes, out_of_reach=args.out_of_reach)
     sponge = SpongeSpec()
     press = PressSpec(force=_positive(args.force, "--force", "newtons"))
     start = _floats(args.start, 3, "--start") if args.start else None
@@ -342,7 +342,8 @@ def cmd_benchmark(args) -> int:
         spec = BenchmarkSpec(dishes=names(args.dishes), up_axis=args.up_axis, placements=args.placements,
                              planners=names(args.planners), models=names(args.models), target=_target(args.target),
                              centres=args.centres, seed=args.seed, paper_model=args.paper_model,
-                             confidence=args.confidence, slide=args.slide, strokes=args.strokes)
+                             confidence=args.confidence, slide=args.slide, strokes=args.strokes,
+                             out_of_reach=args.out_of_reach)
     rows = run_benchmark(spec, args.out, log=(lambda text: None) if args.json else print)
     outputs = save_outputs(rows, args.out)
     if args.json:
@@ -465,6 +466,9 @@ def build_parser() -> argparse.ArgumentParser:
     pl.add_argument("--model", default="default", help="default (bundled), rigid, or a model folder")
     pl.add_argument("--planner", default="ilp", help="ilp (default), greedy, or paper")
     pl.add_argument("--target", default="1.0", help="fraction of points to cover (default 1.0), or max")
+    pl.add_argument("--out-of-reach", default="stop", choices=["stop", "max", "scale"],
+                    help="where no candidate set reaches --target: an error naming the best reachable coverage "
+                         "(stop, default), every reachable point (max), or the target's fraction of them (scale)")
     pl.add_argument("--centres", type=int, default=128, help="candidate press points (default 128)")
     pl.add_argument("--confidence", type=float, help="probability at which a point counts as covered "
                     "(default: the model's threshold; higher = more presses, fewer missed points)")
@@ -496,6 +500,9 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--models", default="local,rigid", help="from local, paper, rigid, oracle (default local,rigid)")
     b.add_argument("--paper-model", help="trained paper model folder, for --models paper")
     b.add_argument("--target", default="0.98", help="planning coverage target (default 0.98), or max")
+    b.add_argument("--out-of-reach", default="max", choices=["max", "scale"],
+                   help="where no candidate set reaches --target: plan every reachable point (max, default) "
+                        "or the target's fraction of them (scale)")
     b.add_argument("--centres", type=int, default=128, help="candidate points per plan (default 128)")
     b.add_argument("--confidence", type=float, help="probability at which a point counts as covered (learned models)")
     b.add_argument("--seed", type=int, default=0)

@@ -35,8 +35,10 @@ class BenchmarkSpec:
         placements: Random placements per dish.
         planners, models: Every pair is planned and executed ("paper" planner with the "oracle" model is
             skipped: its thousands of serial presses are what the oracle cannot afford).
-        target: Planning coverage target (None: every point a candidate reaches). Where no candidate
-            set reaches it, the plan covers every reachable point instead (recorded as ``target_used``).
+        target: Planning coverage target (None: every point a candidate reaches).
+        out_of_reach: Where no candidate set reaches ``target``: "max" plans every reachable point,
+            "scale" ``target`` of the reachable points (``PlanSettings.out_of_reach``; recorded as
+            ``target_used``).
         confidence: Probability at which a predicted point counts as covered (None: the model's threshold).
         centres: Candidate points for the learned and rigid models; ``oracle_centres`` for the oracle,
             whose every candidate is a simulated press.
@@ -52,6 +54,7 @@ class BenchmarkSpec:
     models: tuple[str, ...] = ("local", "rigid")
     target: float | None = 0.98
     confidence: float | None = None
+    out_of_reach: str = "max"
     centres: int = 128
     oracle_centres: int = 24
     points: int = 2048
@@ -70,6 +73,8 @@ class BenchmarkSpec:
                 raise InputError(f"unknown model {m!r} in --models; use {', '.join(MODELS)}")
         if "paper" in self.models and not self.paper_model:
             raise InputError("the paper model needs trained weights: give --paper-model DIR (sponge train --arch paper)")
+        if self.out_of_reach not in ("max", "scale"):
+            raise InputError(f"unknown --out-of-reach {self.out_of_reach!r} for a benchmark; use max or scale")
         if self.placements < 1:
             raise InputError(f"--placements must be at least 1, got {self.placements}")
 
@@ -132,19 +137,16 @@ def run_benchmark(spec: BenchmarkSpec, out: str | Path, log=print) -> list[dict]
                                         centres=spec.oracle_centres if model_name == "oracle" else spec.centres,
                                         confidence=None if model_name in ("rigid", "oracle") else spec.confidence,
                                         fill_gaps=model_name != "oracle",
-                                        strokes=spec.strokes and planner != "paper" and model_name != "oracle")
-                try:
-                    plan = plan_coverage(cloud, model, settings)
-                except InputError:  # the target is out of reach: cover every reachable point
-                    settings = dataclasses.replace(settings, target=None)
-                    plan = plan_coverage(cloud, model, settings)
+                                        strokes=spec.strokes and planner != "paper" and model_name != "oracle",
+                                        out_of_reach=spec.out_of_reach)
+                plan = plan_coverage(cloud, model, settings)
                 run = execute(dish, cloud, plan.indices, plan.yaws, slide=spec.slide or spec.strokes)
                 row = dict(dish=base.name, placement=k, model=model_name, planner=planner, waypoints=len(plan),
                            lower_bound=plan.lower_bound, predicted_coverage=round(plan.coverage, 5),
                            coverage=round(run.coverage, 5), failed_presses=int((~run.converged).sum()),
                            path_length_m=round(plan.path_length, 4), plan_time_s=plan.timings["total"],
                            execute_time_s=round(run.wall_time, 2),
-                           target_used="max" if settings.target is None else settings.target)
+                           target_used="max" if plan.target_used is None else round(plan.target_used, 5))
                 rows.append(row)
                 write_json(results_path, {"spec": spec.key(), "rows": rows,
                                           "updated": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())})

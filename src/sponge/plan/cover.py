@@ -60,20 +60,32 @@ def covered_by(matrix: np.ndarray, rows, need: float = 1.0) -> np.ndarray:
     return reaches(np.asarray(matrix, dtype=float)[np.asarray(rows, dtype=int)].sum(axis=0), need)
 
 
-def check_reachable(matrix: np.ndarray, target: float | None, need: float = 1.0) -> int:
-    """``needed_points``, or an error naming the best coverage the candidates can reach.
+OUT_OF_REACH = ("stop", "max", "scale")
 
-    A ``target`` of None asks for every point some candidates reach.
+
+def check_reachable(matrix: np.ndarray, target: float | None, need: float = 1.0, out_of_reach: str = "stop") -> int:
+    """``needed_points``, or what to do when no set of candidates reaches ``target``.
+
+    A ``target`` of None asks for every point some candidates reach. Out of reach, ``out_of_reach``
+    "stop" raises an error naming the best reachable coverage, "max" asks for every reachable point,
+    "scale" for the target's fraction of the reachable points (0.98 of them, not the last few that
+    only many overlapping presses reach).
     """
+    if out_of_reach not in OUT_OF_REACH:
+        raise InputError(f"unknown --out-of-reach {out_of_reach!r}; use one of {', '.join(OUT_OF_REACH)}")
     n_points = matrix.shape[1]
     reachable = int(covered_by(matrix, np.arange(len(matrix)), need).sum())
     needed = reachable if target is None else needed_points(target, n_points)
+    if reachable < needed and out_of_reach == "max":
+        return reachable
+    if reachable < needed and out_of_reach == "scale":
+        return math.ceil(target * reachable - 1e-9)
     if reachable < needed:
         raise InputError(
             f"no set of candidate presses reaches coverage {target:g}: the best reachable is "
             f"{reachable / n_points:.4f} ({n_points - reachable} points no candidates cover); "
             f"use --target {math.floor(reachable / n_points * 1000) / 1000:g}, --target max (every reachable "
-            "point) or more candidates (--centres)")
+            f"point), --out-of-reach scale ({target:g} of the reachable points) or more candidates (--centres)")
     return needed
 
 

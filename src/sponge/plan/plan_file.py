@@ -17,7 +17,8 @@ the dish frame: the frame of the cloud the plan was made on, Z up):
   its own rule: in a predicted map, or touched with probability ``confidence`` by the presses, and
   with ``strokes`` by the slides between them too), ``path_length_m`` (open path between press
   points), ``lower_bound`` (fewest presses possible for the target with these candidates, or null),
-  ``candidates``, ``unreachable_points``, ``plan_time_s`` and per-stage ``timings``.
+  ``candidates``, ``unreachable_points``, ``target_used`` (the coverage planned for after
+  ``settings.out_of_reach``; null: every reachable point), ``plan_time_s`` and per-stage ``timings``.
 - ``waypoints``: in visiting order, each with ``cloud_index``, ``position`` (the press point),
   ``normal`` (unit, out of the surface: the tool approaches along -normal), ``yaw_deg`` (the sponge's
   long side turned about the normal from the dish x axis carried onto the tangent plane),
@@ -78,6 +79,7 @@ def plan_record(plan: Plan, cloud: PointCloud, *, dish: dict, model: dict, spong
         "lower_bound": plan.lower_bound,
         "candidates": plan.candidates,
         "unreachable_points": len(plan.unreachable),
+        "target_used": plan.target_used,
         "plan_time_s": plan.timings["total"],
         "timings": plan.timings,
         "planner": plan.settings.planner,

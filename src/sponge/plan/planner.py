@@ -11,7 +11,8 @@ from sponge.exceptions import InputError
 from sponge.model.base import ContactModel
 from sponge.perception.camera import PointCloud
 from sponge.plan.candidates import DEFAULT_YAWS_DEG, Candidates, candidates_at, fits, make_candidates
-from sponge.plan.cover import Cover, check_reachable, covered_by, greedy_cover, ilp_cover, random_covers, reaches
+from sponge.plan.cover import (OUT_OF_REACH, Cover, check_reachable, covered_by, greedy_cover, ilp_cover, needed_points,
+                               random_covers, reaches)
 from sponge.plan.shorten import shorten_tour
 from sponge.plan.strokes import StrokePredictor, prune_with_strokes
 from sponge.plan.tour import path_length, routing_tour, two_opt
@@ -44,6 +45,9 @@ class PlanSettings:
         strokes: For greedy/ilp: the plan is for execution with the sponge sliding between presses
             (``execute --slide``): what the slides are predicted to wipe counts toward coverage, and
             presses that then add nothing are dropped (``plan/strokes.py``).
+        out_of_reach: For greedy/ilp, when no candidate set reaches ``target``: "stop" (an error naming the
+            best reachable coverage), "max" (every reachable point) or "scale" (``target`` of the
+            reachable points).
         shorten: For greedy/ilp: drop redundant presses and swap presses for nearer ones that keep
             the target covered, for a shorter tour (``plan/shorten.py``); off: the solver's cover as is.
     """
@@ -58,6 +62,7 @@ class PlanSettings:
     confidence: float | None = None
     fill_gaps: bool = True
     strokes: bool = False
+    out_of_reach: str = "stop"
     shorten: bool = True
 
     def __post_init__(self):
@@ -67,6 +72,8 @@ class PlanSettings:
             raise InputError(f"unknown planner {self.planner!r}; use one of {', '.join(PLANNERS)}")
         if self.strokes and self.planner == "paper":
             raise InputError("--strokes needs --planner greedy or ilp (the paper planner plans isolated presses)")
+        if self.out_of_reach not in OUT_OF_REACH:
+            raise InputError(f"unknown --out-of-reach {self.out_of_reach!r}; use one of {', '.join(OUT_OF_REACH)}")
         if self.centres < 1:
             raise InputError(f"--centres must be at least 1, got {self.centres}")
 
@@ -87,6 +94,8 @@ class Plan:
         candidates: How many candidate maps were predicted (by the paper planner: in all its covers).
         unreachable: Cloud indices no candidate is predicted to cover.
         path_length: Open path between the press points, from ``start`` when given (m).
+        target_used: The coverage the cover was asked for after ``out_of_reach`` (None: every reachable
+            point); the paper planner's is its target.
         timings: Seconds spent per stage ("candidates", "predict", "cover", "tour", "total").
     """
 
@@ -99,6 +108,7 @@ class Plan:
     candidates: int
     unreachable: np.ndarray
     path_length: float
+    target_used: float | None
     timings: dict
     settings: PlanSettings
 
@@ -156,7 +166,7 @@ def plan_coverage(cloud: PointCloud, model: ContactModel, settings: PlanSettings
         indices = np.array([p[0] for p in presses], dtype=int)
         yaws = np.array([p[1] for p in presses], dtype=float)
         covered = maps.any(axis=0)
-        lower_bound, unreachable = None, np.zeros(0, dtype=int)
+        lower_bound, unreachable, target_used = None, np.zeros(0, dtype=int), settings.target
         tic = time.perf_counter()
         order = two_opt(cloud.points[indices], start)
         indices, yaws, maps = indices[order], yaws[order], maps[order]
@@ -171,9 +181,12 @@ def plan_coverage(cloud: PointCloud, model: ContactModel, settings: PlanSettings
         timings["predict"] = time.perf_counter() - tic
         matrix = strengths(probs)
         unreachable = np.flatnonzero(~covered_by(matrix, np.arange(len(matrix)), need))
-        needed = check_reachable(matrix, settings.target, need)
-        cover: Cover = (ilp_cover(matrix, settings.target, settings.time_limit, need) if settings.planner == "ilp"
-                        else greedy_cover(matrix, settings.target, need))
+        needed = check_reachable(matrix, settings.target, need, settings.out_of_reach)
+        target_used = settings.target
+        if settings.target is not None and needed < needed_points(settings.target, len(cloud)):  # out of reach
+            target_used = None if settings.out_of_reach == "max" else needed / len(cloud)
+        cover: Cover = (ilp_cover(matrix, target_used, settings.time_limit, need) if settings.planner == "ilp"
+                        else greedy_cover(matrix, target_used, need))
         timings["cover"] = cover.solve_time
         tic = time.perf_counter()  # the tour: rows come back in visiting order
         positions = cloud.points[candidates.indices]
@@ -186,7 +199,7 @@ def plan_coverage(cloud: PointCloud, model: ContactModel, settings: PlanSettings
     if settings.strokes:
         tic = time.perf_counter()
         strokes = StrokePredictor(cloud, probabilities, strengths)
-        needed = None if settings.target is None else min(needed, int(covered.sum()))
+        needed = None if target_used is None else min(needed, int(covered.sum()))
         kept, total = prune_with_strokes(indices, yaws, matrix[rows], strokes, need, needed)
         indices, yaws, maps, covered = indices[kept], yaws[kept], maps[kept], reaches(total, need)
         scored += strokes.maps
@@ -194,7 +207,7 @@ def plan_coverage(cloud: PointCloud, model: ContactModel, settings: PlanSettings
     timings["total"] = time.perf_counter() - began
     return Plan(indices=indices, yaws=yaws, maps=maps, covered=covered, counts=maps.sum(axis=0).astype(int),
                 lower_bound=lower_bound, candidates=int(scored), unreachable=unreachable,
-                path_length=path_length(cloud.points, indices, start),
+                path_length=path_length(cloud.points, indices, start), target_used=target_used,
                 timings={k: round(v, 4) for k, v in timings.items()}, settings=settings)
 
 
