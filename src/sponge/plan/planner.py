@@ -184,7 +184,7 @@ def plan_coverage(cloud: PointCloud, model: ContactModel, settings: PlanSettings
         needed = check_reachable(matrix, settings.target, need, settings.out_of_reach)
         target_used = settings.target
         if settings.target is not None and needed < needed_points(settings.target, len(cloud)):  # out of reach
-            target_used = None if settings.out_of_reach == "max" else needed / len(cloud)
+            target_used = None if settings.out_of_reach == "max" or needed == 0 else needed / len(cloud)
         cover: Cover = (ilp_cover(matrix, target_used, settings.time_limit, need) if settings.planner == "ilp"
                         else greedy_cover(matrix, target_used, need))
         timings["cover"] = cover.solve_time
