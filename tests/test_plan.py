@@ -13,7 +13,7 @@ from sponge.model.rigid import RigidFootprint
 from sponge.perception.camera import capture
 from sponge.perception.cloud_io import cloud_from_points
 from sponge.plan.candidates import fits
-from sponge.plan.cover import check_reachable, covered_by, greedy_cover, ilp_cover, random_covers
+from sponge.plan.cover import check_reachable, covered_by, greedy_cover, ilp_cover, lp_lower_bound, random_covers
 from sponge.plan.plan_file import cloud_from_record, plan_record, read_plan, write_json
 from sponge.plan.planner import PlanSettings, plan_coverage
 from sponge.plan.shorten import shorten_tour
@@ -44,6 +44,16 @@ def test_ilp_beats_greedy_on_a_known_instance_and_bounds_it():
     assert len(ilp.rows) == 2 and sorted(ilp.rows) == [0, 1]
     assert len(greedy.rows) == 3
     assert ilp.lower_bound == 2 and ilp.optimal
+
+
+def test_lp_bound_alone_matches_the_integer_programs_and_can_be_left_to_the_caller():
+    # Three points, each pair a set: the LP takes every set at 1/2 (1.5, so 2); a partial
+    # target of 2 points needs one set (LP 1).
+    triangle = _matrix([[0, 1], [1, 2], [0, 2]], 3)
+    assert lp_lower_bound(triangle) == 2 and lp_lower_bound(triangle, 2 / 3) == 1
+    assert lp_lower_bound(GREEDY_TRAP) == ilp_cover(GREEDY_TRAP).lower_bound == 2
+    unbounded = ilp_cover(GREEDY_TRAP, lower_bound=False)  # the branch and bound's own proof
+    assert sorted(unbounded.rows) == [0, 1] and unbounded.lower_bound in (None, 2)
 
 
 def test_partial_target_and_unreachable_target():
@@ -135,7 +145,9 @@ def test_plans_cover_the_target_and_ilp_needs_no_more_presses_than_greedy(plate_
         assert np.array_equal(plan.counts, plan.maps.sum(axis=0))
         assert plan.path_length == pytest.approx(path_length(plate_cloud.points, plan.indices))
     assert len(plans["ilp"]) <= len(plans["greedy"])
-    assert plans["ilp"].lower_bound <= len(plans["ilp"])
+    # Both set-cover planners report the LP bound (solved beside the cover), the paper planner none.
+    assert 1 <= plans["greedy"].lower_bound <= plans["ilp"].lower_bound <= len(plans["ilp"])
+    assert plans["paper"].lower_bound is None
 
 
 def test_paper_planner_keeps_its_smallest_random_cover():

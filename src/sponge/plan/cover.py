@@ -105,19 +105,49 @@ def greedy_cover(matrix: np.ndarray, target: float | None = 1.0, need: float = 1
     return Cover(np.array(rows, dtype=int), reaches(have, need), None, False, time.perf_counter() - began)
 
 
-def ilp_cover(matrix: np.ndarray, target: float | None = 1.0, time_limit: float = 0.3, need: float = 1.0) -> Cover:
+def ilp_cover(matrix: np.ndarray, target: float | None = 1.0, time_limit: float = 0.3, need: float = 1.0,
+              lower_bound: bool = True) -> Cover:
     """Minimum set cover as an integer program (HiGHS), time-limited, never worse than greedy.
 
     Full cover: min sum x  s.t.  S^T x >= need on every point.  Partial (``target`` < 1): a variable
     y per point in [0, 1] with S^T x >= need y and sum y >= needed (y need not be declared integral:
-    for 0/1 x the best y is 0/1 anyway). The LP relaxation is solved first for the lower bound
-    (rounded up), which the branch-and-bound's dual bound may raise; the branch-and-bound gets what
-    is left of ``time_limit``.
+    for 0/1 x the best y is 0/1 anyway). With ``lower_bound`` the LP relaxation is solved first for
+    the bound (``lp_lower_bound``), which the branch-and-bound's dual bound may raise, and the
+    branch-and-bound gets what is left of ``time_limit``; without it the branch and bound gets all of
+    it and the bound is only its dual bound (None if it proved nothing), so that a caller can solve
+    the LP beside it.
     """
     began = time.perf_counter()
     needed = check_reachable(matrix, target, need)
     greedy = greedy_cover(matrix, target, need)
     strength = np.asarray(matrix, dtype=float)
+    program = _program(strength, needed, need)
+    bound = _solve_relaxation(program) if lower_bound else None
+    remaining = max(0.05, time_limit - (time.perf_counter() - began))
+    result = optimize.milp(**program, options={"time_limit": remaining, "disp": False})
+    dual = getattr(result, "mip_dual_bound", None)
+    if dual is not None and np.isfinite(dual) and dual > 1e-6:
+        bound = max(bound or 0, math.ceil(dual - 1e-6))
+    rows = greedy.rows
+    m = strength.shape[0]
+    if result.x is not None:
+        chosen = np.flatnonzero(result.x[:m] > 0.5)
+        if covered_by(strength, chosen, need).sum() >= needed and len(chosen) <= len(rows):
+            rows = chosen
+    return Cover(np.asarray(rows, dtype=int), covered_by(strength, rows, need), bound,
+                 bound is not None and len(rows) <= bound, time.perf_counter() - began)
+
+
+def lp_lower_bound(matrix: np.ndarray, target: float | None = 1.0, need: float = 1.0) -> int:
+    """No cover of ``target`` from these rows has fewer presses: the set cover's LP relaxation, rounded up.
+
+    HiGHS releases the GIL, so this can run in a thread beside the cover and the tour.
+    """
+    return _solve_relaxation(_program(np.asarray(matrix, dtype=float), check_reachable(matrix, target, need), need))
+
+
+def _program(strength: np.ndarray, needed: int, need: float) -> dict:
+    """``scipy.optimize.milp`` arguments of the set cover of ``needed`` points (see ``ilp_cover``)."""
     m = strength.shape[0]
     reachable = strength[:, covered_by(strength, np.arange(m), need)]
     # Points covered by exactly the same candidates share one constraint (their y is weighted by
@@ -126,32 +156,19 @@ def ilp_cover(matrix: np.ndarray, target: float | None = 1.0, time_limit: float 
     a = sparse.csr_matrix(patterns)  # patterns x candidates
     k = len(patterns)
     if needed >= reachable.shape[1]:  # every reachable point: no y variables
-        cost = np.ones(m)
-        constraints = [optimize.LinearConstraint(a, lb=need, ub=np.inf)]
-        integrality = np.ones(m)
-    else:
-        cost = np.concatenate([np.ones(m), np.zeros(k)])
-        link = sparse.hstack([a, -need * sparse.identity(k)])
-        total = sparse.csr_matrix(np.concatenate([np.zeros(m), weights])[None].astype(float))
-        constraints = [optimize.LinearConstraint(link, lb=0, ub=np.inf),
-                       optimize.LinearConstraint(total, lb=needed, ub=np.inf)]
-        integrality = np.concatenate([np.ones(m), np.zeros(k)])
-    bounds = optimize.Bounds(0, 1)
-    relaxed = optimize.milp(cost, constraints=constraints, integrality=np.zeros_like(integrality), bounds=bounds)
-    bound = math.ceil(relaxed.fun - 1e-6) if relaxed.success else 1
-    remaining = max(0.05, time_limit - (time.perf_counter() - began))
-    result = optimize.milp(cost, constraints=constraints, integrality=integrality, bounds=bounds,
-                           options={"time_limit": remaining, "disp": False})
-    dual = getattr(result, "mip_dual_bound", None)
-    if dual is not None and np.isfinite(dual):
-        bound = max(bound, math.ceil(dual - 1e-6))
-    rows = greedy.rows
-    if result.x is not None:
-        chosen = np.flatnonzero(result.x[:m] > 0.5)
-        if covered_by(strength, chosen, need).sum() >= needed and len(chosen) <= len(rows):
-            rows = chosen
-    return Cover(np.asarray(rows, dtype=int), covered_by(strength, rows, need), bound, len(rows) <= bound,
-                 time.perf_counter() - began)
+        return dict(c=np.ones(m), constraints=[optimize.LinearConstraint(a, lb=need, ub=np.inf)],
+                    integrality=np.ones(m), bounds=optimize.Bounds(0, 1))
+    link = sparse.hstack([a, -need * sparse.identity(k)])
+    total = sparse.csr_matrix(np.concatenate([np.zeros(m), weights])[None].astype(float))
+    return dict(c=np.concatenate([np.ones(m), np.zeros(k)]),
+                constraints=[optimize.LinearConstraint(link, lb=0, ub=np.inf),
+                             optimize.LinearConstraint(total, lb=needed, ub=np.inf)],
+                integrality=np.concatenate([np.ones(m), np.zeros(k)]), bounds=optimize.Bounds(0, 1))
+
+
+def _solve_relaxation(program: dict) -> int:
+    relaxed = optimize.milp(**{**program, "integrality": np.zeros_like(program["integrality"])})
+    return math.ceil(relaxed.fun - 1e-6) if relaxed.success else 1
 
 
 def random_covers(predict, fits, n_points: int, target: float, n_sets: int = 50, seed: int = 0,

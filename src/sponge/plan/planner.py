@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
@@ -11,8 +12,8 @@ from sponge.exceptions import InputError
 from sponge.model.base import ContactModel
 from sponge.perception.camera import PointCloud
 from sponge.plan.candidates import DEFAULT_YAWS_DEG, Candidates, candidates_at, fits, make_candidates
-from sponge.plan.cover import (OUT_OF_REACH, Cover, check_reachable, covered_by, greedy_cover, ilp_cover, needed_points,
-                               random_covers, reaches)
+from sponge.plan.cover import (OUT_OF_REACH, Cover, check_reachable, covered_by, greedy_cover, ilp_cover,
+                               lp_lower_bound, needed_points, random_covers, reaches)
 from sponge.plan.shorten import shorten_tour
 from sponge.plan.strokes import StrokePredictor, prune_with_strokes
 from sponge.plan.tour import path_length, routing_tour, two_opt
@@ -96,7 +97,8 @@ class Plan:
         path_length: Open path between the press points, from ``start`` when given (m).
         target_used: The coverage the cover was asked for after ``out_of_reach`` (None: every reachable
             point); the paper planner's is its target.
-        timings: Seconds spent per stage ("candidates", "predict", "cover", "tour", "total").
+        timings: Seconds spent per stage ("candidates", "predict", "cover", "tour", "total"; "bound": the LP
+            bound, solved beside the cover and the tour).
     """
 
     indices: np.ndarray
@@ -170,6 +172,7 @@ def plan_coverage(cloud: PointCloud, model: ContactModel, settings: PlanSettings
         tic = time.perf_counter()
         order = two_opt(cloud.points[indices], start)
         indices, yaws, maps = indices[order], yaws[order], maps[order]
+        timings["tour"] = time.perf_counter() - tic
     else:
         candidates = make_candidates(cloud, settings.centres, settings.yaws_deg, sponge, spec, settings.seed)
         timings["candidates"] = time.perf_counter() - began
@@ -185,17 +188,22 @@ def plan_coverage(cloud: PointCloud, model: ContactModel, settings: PlanSettings
         target_used = settings.target
         if settings.target is not None and needed < needed_points(settings.target, len(cloud)):  # out of reach
             target_used = None if settings.out_of_reach == "max" or needed == 0 else needed / len(cloud)
-        cover: Cover = (ilp_cover(matrix, target_used, settings.time_limit, need) if settings.planner == "ilp"
-                        else greedy_cover(matrix, target_used, need))
-        timings["cover"] = cover.solve_time
-        tic = time.perf_counter()  # the tour: rows come back in visiting order
-        positions = cloud.points[candidates.indices]
-        rows = (shorten_tour(matrix, cover.rows, positions, needed, need, start) if settings.shorten
-                else cover.rows[routing_tour(positions[cover.rows], start)])
+        # The LP bound takes as long as the cover and the tour on some dishes (0.6 s on the built-in
+        # bowl); HiGHS releases the GIL, so it is solved beside them, on the other core.
+        with ThreadPoolExecutor(max_workers=1) as pool:
+            bound = pool.submit(_timed, lp_lower_bound, matrix, target_used, need)
+            cover: Cover = (ilp_cover(matrix, target_used, settings.time_limit, need, lower_bound=False)
+                            if settings.planner == "ilp" else greedy_cover(matrix, target_used, need))
+            timings["cover"] = cover.solve_time
+            tic = time.perf_counter()  # the tour: rows come back in visiting order
+            positions = cloud.points[candidates.indices]
+            rows = (shorten_tour(matrix, cover.rows, positions, needed, need, start) if settings.shorten
+                    else cover.rows[routing_tour(positions[cover.rows], start)])
+            timings["tour"] = time.perf_counter() - tic
+            lp_bound, timings["bound"] = bound.result()
         indices, yaws = candidates.indices[rows], candidates.yaws[rows]
         maps, covered = probs[rows] >= model.threshold, covered_by(matrix, rows, need)
-        lower_bound, scored = cover.lower_bound, len(candidates)
-    timings["tour"] = time.perf_counter() - tic
+        lower_bound, scored = max(lp_bound, cover.lower_bound or 0), len(candidates)
     if settings.strokes:
         tic = time.perf_counter()
         strokes = StrokePredictor(cloud, probabilities, strengths)
@@ -209,6 +217,11 @@ def plan_coverage(cloud: PointCloud, model: ContactModel, settings: PlanSettings
                 lower_bound=lower_bound, candidates=int(scored), unreachable=unreachable,
                 path_length=path_length(cloud.points, indices, start), target_used=target_used,
                 timings={k: round(v, 4) for k, v in timings.items()}, settings=settings)
+
+
+def _timed(function, *args):
+    tic = time.perf_counter()
+    return function(*args), time.perf_counter() - tic
 
 
 def _fill_gaps(cloud, probabilities, candidates: Candidates, probs, strengths, need, settings, sponge, spec):

@@ -49,13 +49,20 @@ def two_opt(positions: np.ndarray, start=None, order=None) -> np.ndarray:
     return route[1:] - 1
 
 
-def routing_tour(positions: np.ndarray, start=None, time_limit: float = 0.2) -> np.ndarray:
-    """Open path by OR-Tools routing (guided local search, time-limited), polished by 2-opt."""
+def routing_tour(positions: np.ndarray, start=None, time_limit: float | None = None) -> np.ndarray:
+    """Open path by OR-Tools routing (guided local search, time-limited), polished by 2-opt.
+
+    The search runs for ``time_limit`` seconds; None: 5 ms per press, 0.05-0.2 s (on random press
+    sets, 20 presses reach the path of a 0.5 s search in 0.1 s, 40-90 presses are within 0.5% of it
+    at 0.2 s).
+    """
     from ortools.constraint_solver import pywrapcp, routing_enums_pb2
 
     n = len(positions)
     if n < 3:
         return two_opt(positions, start)
+    if time_limit is None:
+        time_limit = min(0.2, max(0.05, 0.005 * n))
     d = _distances(positions, start)
     # Node n + 1 is the free end: reaching it costs nothing, so the route is an open path.
     d = np.pad(d, ((0, 1), (0, 1)))
