@@ -7,9 +7,12 @@ from sponge.check.benchmark import aggregate, placement
 from sponge.check.execute import execute
 from sponge.cli import main
 from sponge.geometry.dishes import make_dish, place_dish
+from sponge.geometry.mesh_io import load_dish
 from sponge.model.simulated import SimulatedContact
 from sponge.perception.camera import capture
 from sponge.plan.planner import PlanSettings, plan_coverage
+
+from conftest import ycb
 
 pytestmark = pytest.mark.slow
 
@@ -27,6 +30,17 @@ def test_a_plan_from_the_oracle_gets_exactly_its_predicted_coverage_when_execute
     assert run.coverage == pytest.approx(plan.coverage)
     summary = run.summary()
     assert sum(w["new_points"] for w in summary["per_waypoint"]) == int(run.covered.sum())
+
+
+def test_a_press_whose_force_does_not_settle_is_pressed_again_turned():
+    # Found by the benchmark (YCB plate, placement 2): on the crease between floor and rim the
+    # press at 90 degrees times out; turned +45 degrees the force settles.
+    dish = place_dish(load_dish(ycb("plate"), up_axis="y"), -144.17, [-0.0669, 0.0285, 0.0])
+    cloud = capture(dish, 2048)
+    run = execute(dish, cloud, [1518], [np.pi / 2], retries=2)
+    assert run.retries.tolist() == [1] and run.converged.all() and run.failures == [""]
+    assert run.yaws[0] == pytest.approx(np.radians(135.0)) and run.contact[0].sum() > 50
+    assert run.summary()["retried_presses"] == 1 and run.summary()["per_waypoint"][0]["yaw_deg"] == 135.0
 
 
 def test_execute_cli_measures_a_plan(tmp_path):

@@ -298,7 +298,7 @@ def cmd_execute(args) -> int:
 
     record = read_plan(args.plan)
     slide = args.slide or bool(record["settings"].get("strokes"))  # a stroke plan counts on its slides
-    result = execute_record(record, slide=slide)
+    result = execute_record(record, slide=slide, retries=args.retries)
     summary = result.summary()
     summary["predicted_coverage"] = record["summary"]["predicted_coverage"]
     if args.png:
@@ -317,9 +317,12 @@ def cmd_execute(args) -> int:
         return 0
     print(f"{record['dish']['name']}: measured coverage {summary['coverage']:.2%} (predicted "
           f"{summary['predicted_coverage']:.2%}) with {summary['waypoints']} presses, {summary['failed_presses']} "
-          f"failed, path {summary['path_length_m']:.3f} m, {summary['wall_time_s']:.1f} s")
+          f"failed ({summary['retried_presses']} tried again), path {summary['path_length_m']:.3f} m, "
+          f"{summary['wall_time_s']:.1f} s")
     for w in summary["per_waypoint"]:
         state = "ok" if w["converged"] else f"FAILED: {w['failure']}"
+        if w["retries"]:
+            state += f" after {w['retries']} more (turned to {w['yaw_deg']:.0f} deg)"
         swept = f", {w['swept_points']:4d} swept on the way" if slide else ""
         print(f"  {w['order'] + 1:3d}: {w['contact_points']:4d} points pressed{swept}, {w['new_points']:4d} new  {state}"
               + (f" ({w['slide_failure']})" if w["slide_failure"] else ""))
@@ -343,7 +346,7 @@ def cmd_benchmark(args) -> int:
                              planners=names(args.planners), models=names(args.models), target=_target(args.target),
                              centres=args.centres, seed=args.seed, paper_model=args.paper_model,
                              confidence=args.confidence, slide=args.slide, strokes=args.strokes,
-                             out_of_reach=args.out_of_reach)
+                             out_of_reach=args.out_of_reach, retries=args.retries)
     rows = run_benchmark(spec, args.out, log=(lambda text: None) if args.json else print)
     outputs = save_outputs(rows, args.out)
     if args.json:
@@ -488,6 +491,8 @@ def build_parser() -> argparse.ArgumentParser:
     x = sub.add_parser("execute", help="execute a plan in the physics and measure the coverage it gets")
     x.add_argument("--plan", required=True, help="plan.json written by 'sponge plan'")
     x.add_argument("--slide", action="store_true", help="stay pressed and slide between waypoints")
+    x.add_argument("--retries", type=int, default=0, choices=[0, 1, 2],
+                   help="press a failed waypoint again turned +45 degrees, then -45 (default 0: no retry)")
     x.add_argument("--json", action="store_true", help="print one JSON object")
     x.add_argument("--png", help="write a picture of the measured coverage here")
     x.set_defaults(func=cmd_execute)
@@ -508,6 +513,8 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--seed", type=int, default=0)
     b.add_argument("--slide", action="store_true", help="execute with the sponge sliding between waypoints")
     b.add_argument("--strokes", action="store_true", help="plan greedy/ilp for sliding between presses (implies --slide)")
+    b.add_argument("--retries", type=int, default=0, choices=[0, 1, 2],
+                   help="execution presses a failed waypoint again turned +45, then -45 degrees (default 0)")
     b.add_argument("--quick", action="store_true", help="a small version (one plate placement) for tests")
     b.add_argument("--out", required=True, help="folder for results.json, table.md and the plot (resumes)")
     b.add_argument("--json", action="store_true", help="print one JSON object")

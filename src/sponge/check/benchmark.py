@@ -45,6 +45,7 @@ class BenchmarkSpec:
         points: Cloud size.
         slide: Execute with the sponge sliding between waypoints (``execute(slide=True)``).
         strokes: Plan greedy/ilp for sliding (``PlanSettings.strokes``); implies ``slide``.
+        retries: Failed presses pressed again turned (``execute(retries=...)``).
     """
 
     dishes: tuple[str, ...] = ("bowl", "plate", "pan", "square")
@@ -63,6 +64,7 @@ class BenchmarkSpec:
     paper_model: str | None = None
     slide: bool = False
     strokes: bool = False
+    retries: int = 0
 
     def __post_init__(self):
         for p in self.planners:
@@ -140,10 +142,12 @@ def run_benchmark(spec: BenchmarkSpec, out: str | Path, log=print) -> list[dict]
                                         strokes=spec.strokes and planner != "paper" and model_name != "oracle",
                                         out_of_reach=spec.out_of_reach)
                 plan = plan_coverage(cloud, model, settings)
-                run = execute(dish, cloud, plan.indices, plan.yaws, slide=spec.slide or spec.strokes)
+                run = execute(dish, cloud, plan.indices, plan.yaws, slide=spec.slide or spec.strokes,
+                              retries=spec.retries)
                 row = dict(dish=base.name, placement=k, model=model_name, planner=planner, waypoints=len(plan),
                            lower_bound=plan.lower_bound, predicted_coverage=round(plan.coverage, 5),
                            coverage=round(run.coverage, 5), failed_presses=int((~run.converged).sum()),
+                           retried_presses=int((run.retries > 0).sum()),
                            path_length_m=round(plan.path_length, 4), plan_time_s=plan.timings["total"],
                            execute_time_s=round(run.wall_time, 2),
                            target_used="max" if plan.target_used is None else round(plan.target_used, 5))

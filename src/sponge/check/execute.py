@@ -36,6 +36,8 @@ class Execution:
         wall_time: s.
         swept: (W, N) bool contact while sliding to each waypoint (all False without ``slide``).
         slide_failures: (W,) str why the slide to each waypoint stopped early ("" when it did not).
+        retries: (W,) int presses tried again with the sponge turned (``execute(retries=...)``).
+        yaws: (W,) float yaw (radians) of the press that counted (the plan's, or a retry's).
     """
 
     contact: np.ndarray
@@ -45,6 +47,8 @@ class Execution:
     wall_time: float
     swept: np.ndarray
     slide_failures: list[str]
+    retries: np.ndarray
+    yaws: np.ndarray
 
     @property
     def covered(self) -> np.ndarray:
@@ -61,11 +65,13 @@ class Execution:
             touched = contact | swept
             per_waypoint.append({"order": k, "converged": bool(self.converged[k]), "failure": self.failures[k],
                                  "contact_points": int(contact.sum()), "swept_points": int(swept.sum()),
-                                 "slide_failure": self.slide_failures[k],
+                                 "slide_failure": self.slide_failures[k], "retries": int(self.retries[k]),
+                                 "yaw_deg": round(float(np.degrees(self.yaws[k])), 3),
                                  "new_points": int((touched & ~seen).sum())})
             seen |= touched
         return {"coverage": round(self.coverage, 6), "waypoints": int(len(self.contact)),
                 "failed_presses": int((~self.converged).sum()), "path_length_m": round(self.path_length, 5),
+                "retried_presses": int((self.retries > 0).sum()),
                 "press_coverage": round(float(self.contact.any(axis=0).mean()), 6) if len(self.contact) else 0.0,
                 "wall_time_s": round(self.wall_time, 2), "per_waypoint": per_waypoint}
 
@@ -85,21 +91,34 @@ def dish_for_plan(record: dict) -> Dish:
     return dish_from_source(source)
 
 
+# A press that fails is tried again turned by these (degrees), in order: on the YCB plate's crease the
+# force of 4 timed-out presses settled at +45 or -45 degrees in 3 cases, the same press turned 90
+# degrees in none (NOTES.md).
+RETRY_TURNS_DEG = (45.0, -45.0)
+
+
 def execute(dish: Dish, cloud: PointCloud, indices, yaws, sponge: SpongeSpec = SpongeSpec(),
             spec: PressSpec = PressSpec(), rule: LabelRule = LabelRule(), sim: SimSpec = SimSpec(),
-            slide: bool = False, speed: float = 0.05) -> Execution:
+            slide: bool = False, speed: float = 0.05, retries: int = 0) -> Execution:
     """Press at every (index, yaw) in order and label each press's contact on ``cloud``.
 
     With ``slide`` the sponge stays pressed between waypoints and slides over the surface at
     ``speed`` m/s (after a failed press it starts the next one afresh); what it touches on the way
-    counts toward coverage.
+    counts toward coverage. With ``retries`` a press that fails (its force does not settle, it is
+    blocked, ...: what a robot's force control notices) is lifted and pressed again at the same point
+    turned by ``RETRY_TURNS_DEG``, at most ``retries`` times; the first that converges counts.
     """
+    if not 0 <= retries <= len(RETRY_TURNS_DEG):
+        raise InputError(f"--retries must be 0..{len(RETRY_TURNS_DEG)} (turns of "
+                         f"{', '.join(f'{t:+g}' for t in RETRY_TURNS_DEG)} degrees), got {retries}")
     began = time.perf_counter()
     scene = PressScene(dish, sponge, sim)
     count = len(indices)
     contact = np.zeros((count, len(cloud)), dtype=bool)
     swept = np.zeros((count, len(cloud)), dtype=bool)
     converged = np.zeros(count, dtype=bool)
+    tries = np.zeros(count, dtype=int)
+    used_yaws = np.zeros(count)
     failures, slide_failures = [], []
     length = 0.0
     previous: PressResult | None = None
@@ -116,13 +135,19 @@ def execute(dish: Dish, cloud: PointCloud, indices, yaws, sponge: SpongeSpec = S
             slide_failures.append("")
             if k > 0:
                 length += float(np.linalg.norm(cloud.points[index] - cloud.points[indices[k - 1]]))
-        contact[k], converged[k] = result.contact, result.converged
+        for turn in RETRY_TURNS_DEG[:retries]:
+            if result.converged:
+                break
+            result = press(scene, cloud, int(index), float(yaw) + np.radians(turn), spec, rule)
+            tries[k] += 1
+        contact[k], converged[k], used_yaws[k] = result.contact, result.converged, result.yaw
         failures.append(result.failure)
         previous = result
-    return Execution(contact, converged, failures, length, time.perf_counter() - began, swept, slide_failures)
+    return Execution(contact, converged, failures, length, time.perf_counter() - began, swept, slide_failures,
+                     tries, used_yaws)
 
 
-def execute_record(record: dict, slide: bool = False) -> Execution:
+def execute_record(record: dict, slide: bool = False, retries: int = 0) -> Execution:
     """Execute a loaded plan file (see ``sponge.plan.plan_file``)."""
     from sponge.plan.plan_file import cloud_from_record, presses_from_record
 
@@ -130,7 +155,8 @@ def execute_record(record: dict, slide: bool = False) -> Execution:
     cloud = cloud_from_record(record)
     indices, yaws = presses_from_record(record)
     press_spec = PressSpec(**record["press"])
-    result = execute(dish, cloud, indices, yaws, SpongeSpec.from_dict(record["sponge"]), press_spec, slide=slide)
+    result = execute(dish, cloud, indices, yaws, SpongeSpec.from_dict(record["sponge"]), press_spec, slide=slide,
+                     retries=retries)
     start = record.get("start")
     if start is not None and len(indices):  # the way from the start to the first press
         lead = float(np.linalg.norm(cloud.points[indices[0]] - np.asarray(start, dtype=float)))
