@@ -25,8 +25,8 @@ demo: $(STAMP)
 	@mkdir -p out/demo
 	$(BIN)/sponge plan --dish bowl --model default --planner ilp --confidence 0.9 --out out/demo --json > out/demo/summary.json
 	@cat out/demo/summary.json
-	$(BIN)/sponge execute --plan out/demo/plan.json --json --png out/demo/executed.png > out/demo/executed.json
-	@$(BIN)/python -c "import json; r = json.load(open('out/demo/executed.json')); print('executed in the physics: coverage', r['coverage'], 'with', r['waypoints'], 'presses,', r['failed_presses'], 'failed')"
+	$(BIN)/sponge execute --plan out/demo/plan.json --retries 2 --json --png out/demo/executed.png > out/demo/executed.json
+	@$(BIN)/python -c "import json; r = json.load(open('out/demo/executed.json')); print('executed in the physics: coverage', r['coverage'], 'with', r['waypoints'], 'presses,', r['failed_presses'], 'failed,', r['retried_presses'], 'pressed again turned')"
 	@echo "wrote out/demo/plan.json (waypoints), plan.png (picture), plan.html (3D view), summary.json and executed.json (reports), executed.png"
 
 test: $(STAMP)

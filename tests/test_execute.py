@@ -43,12 +43,22 @@ def test_a_press_whose_force_does_not_settle_is_pressed_again_turned():
     assert run.summary()["retried_presses"] == 1 and run.summary()["per_waypoint"][0]["yaw_deg"] == 135.0
 
 
-def test_execute_cli_measures_a_plan(tmp_path):
+def test_execute_cli_measures_a_plan(capsys, tmp_path):
     out = tmp_path / "plan"
     assert main(["plan", "--dish", "plate", "--points", "1024", "--centres", "24", "--model", "rigid",
                  "--planner", "greedy", "--target", "0.6", "--out", str(out)]) == 0
+    planned = json.loads((out / "plan.json").read_text())
+    capsys.readouterr()
     png = tmp_path / "executed.png"
-    assert main(["execute", "--plan", str(out / "plan.json"), "--json", "--png", str(png)]) == 0
+    assert main(["execute", "--plan", str(out / "plan.json"), "--retries", "1", "--json", "--png", str(png)]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["waypoints"] == len(planned["waypoints"]) and png.stat().st_size > 0
+    # Each point counts once, as new at the first press that touched it.
+    assert summary["coverage"] == pytest.approx(sum(w["new_points"] for w in summary["per_waypoint"]) / 1024, abs=1e-6)
+    for w, planned_waypoint in zip(summary["per_waypoint"], planned["waypoints"]):
+        assert w["retries"] == 1 if not w["converged"] else w["retries"] in (0, 1)  # a failed press: once more
+        turn = 45.0 if w["retries"] else 0.0
+        assert w["yaw_deg"] == pytest.approx(planned_waypoint["yaw_deg"] + turn, abs=1e-3)
 
 
 def test_execute_refuses_what_it_cannot_run(capsys, tmp_path):
