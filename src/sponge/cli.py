@@ -306,11 +306,13 @@ def cmd_execute(args) -> int:
         from sponge.viz.plan_png import save_plan_png
 
         cloud = cloud_from_record(record)
-        indices, yaws = presses_from_record(record)
+        indices, _ = presses_from_record(record)
         title = (f"{record['dish']['name']}: executed {summary['waypoints']} presses, measured coverage "
                  f"{summary['coverage']:.1%} (predicted {summary['predicted_coverage']:.1%}), "
-                 f"{summary['failed_presses']} failed")
-        save_plan_png(args.png, cloud, indices, yaws, (result.contact | result.swept).sum(axis=0),
+                 f"{summary['failed_presses']} failed" +
+                 (f", {summary['retried_presses']} pressed again turned" if summary["retried_presses"] else ""))
+        # The footprints as pressed: a retried press at the yaw that counted.
+        save_plan_png(args.png, cloud, indices, result.yaws, (result.contact | result.swept).sum(axis=0),
                       SpongeSpec.from_dict(record["sponge"]).size, title, record.get("start"), counted="measured")
     if args.json:
         print(json.dumps(summary))
