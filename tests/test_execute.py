@@ -3,7 +3,7 @@ import json
 import numpy as np
 import pytest
 
-from sponge.check.benchmark import aggregate, placement
+from sponge.check.benchmark import aggregate, markdown_table, placement
 from sponge.check.execute import execute
 from sponge.cli import main
 from sponge.geometry.dishes import make_dish, place_dish
@@ -98,8 +98,11 @@ def test_aggregate_means_and_placements_are_seeded():
     rows = [dict(dish="a", placement=k, model="local", planner="ilp", coverage=c, predicted_coverage=1.0, target_used=0.98,
                  waypoints=w, path_length_m=1.0, plan_time_s=1.0, failed_presses=0)
             for k, (c, w) in enumerate([(0.9, 10), (1.0, 20)])]
+    rows[1].update(failed_presses=1, retried_presses=3)  # rows[0] is from before retries: none counted
     table = {(e["dish"], e["planner"]): e for e in aggregate(rows)}
     assert table[("a", "ilp")]["coverage"] == pytest.approx(0.95)
+    assert table[("a", "ilp")]["failed_presses"] == 1 and table[("a", "ilp")]["retried_presses"] == 3
+    assert "| 1 (3) |" in markdown_table(aggregate(rows))
     assert table[("all dishes", "ilp")]["waypoints"] == 15
     assert placement(0, "bowl", 3) == placement(0, "bowl", 3) != placement(0, "bowl", 4)
 

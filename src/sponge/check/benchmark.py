@@ -183,20 +183,22 @@ def aggregate(rows: list[dict]) -> list[dict]:
             path_length_m=statistics.mean(m["path_length_m"] for m in members),
             plan_time_s=statistics.median(m["plan_time_s"] for m in members),
             failed_presses=sum(m["failed_presses"] for m in members),
+            retried_presses=sum(m.get("retried_presses", 0) for m in members),  # rows from before retries: 0
             reachable_only=sum(m["target_used"] == "max" for m in members)))
     return table
 
 
 def markdown_table(table: list[dict]) -> str:
     lines = ["| dish | model | planner | runs | executed coverage % (min) | predicted % | waypoints | path m | "
-             "plan s | failed presses | notes |", "|---|---|---|---:|---:|---:|---:|---:|---:|---:|---|"]
+             "plan s | failed presses (retried) | notes |", "|---|---|---|---:|---:|---:|---:|---:|---:|---:|---|"]
     for e in table:
         note = (f"{e['reachable_only']} plan(s): target out of reach, every reachable point planned"
                 if e["reachable_only"] else "")
         lines.append(
             f"| {e['dish']} | {e['model']} | {e['planner']} | {e['runs']} | {e['coverage'] * 100:.2f} "
             f"({e['coverage_min'] * 100:.1f}) | {e['predicted_coverage'] * 100:.2f} | {e['waypoints']:.1f} | "
-            f"{e['path_length_m']:.2f} | {e['plan_time_s']:.1f} | {e['failed_presses']} | {note} |")
+            f"{e['path_length_m']:.2f} | {e['plan_time_s']:.1f} | {e['failed_presses']} ({e['retried_presses']}) | "
+            f"{note} |")
     return "\n".join(lines) + "\n"
 
 
