@@ -106,7 +106,7 @@ def greedy_cover(matrix: np.ndarray, target: float | None = 1.0, need: float = 1
 
 
 def ilp_cover(matrix: np.ndarray, target: float | None = 1.0, time_limit: float = 0.3, need: float = 1.0,
-              lower_bound: bool = True) -> Cover:
+              lower_bound: bool = True, program: dict | None = None) -> Cover:
     """Minimum set cover as an integer program (HiGHS), time-limited, never worse than greedy.
 
     Full cover: min sum x  s.t.  S^T x >= need on every point.  Partial (``target`` < 1): a variable
@@ -115,13 +115,13 @@ def ilp_cover(matrix: np.ndarray, target: float | None = 1.0, time_limit: float 
     the bound (``lp_lower_bound``), which the branch-and-bound's dual bound may raise, and the
     branch-and-bound gets what is left of ``time_limit``; without it the branch and bound gets all of
     it and the bound is only its dual bound (None if it proved nothing), so that a caller can solve
-    the LP beside it.
+    the LP beside it. ``program``: ``cover_program`` of the same arguments, when the caller has it.
     """
     began = time.perf_counter()
     needed = check_reachable(matrix, target, need)
     greedy = greedy_cover(matrix, target, need)
     strength = np.asarray(matrix, dtype=float)
-    program = _program(strength, needed, need)
+    program = program or _program(strength, needed, need)
     bound = _solve_relaxation(program) if lower_bound else None
     remaining = max(0.05, time_limit - (time.perf_counter() - began))
     result = optimize.milp(**program, options={"time_limit": remaining, "disp": False})
@@ -138,12 +138,20 @@ def ilp_cover(matrix: np.ndarray, target: float | None = 1.0, time_limit: float 
                  bound is not None and len(rows) <= bound, time.perf_counter() - began)
 
 
-def lp_lower_bound(matrix: np.ndarray, target: float | None = 1.0, need: float = 1.0) -> int:
+def lp_lower_bound(matrix: np.ndarray, target: float | None = 1.0, need: float = 1.0,
+                   program: dict | None = None) -> int:
     """No cover of ``target`` from these rows has fewer presses: the set cover's LP relaxation, rounded up.
 
     HiGHS releases the GIL, so this can run in a thread beside the cover and the tour.
+    ``program``: ``cover_program`` of the same arguments, when the caller has it.
     """
-    return _solve_relaxation(_program(np.asarray(matrix, dtype=float), check_reachable(matrix, target, need), need))
+    return _solve_relaxation(program or cover_program(matrix, target, need))
+
+
+def cover_program(matrix: np.ndarray, target: float | None = 1.0, need: float = 1.0) -> dict:
+    """The integer program of ``ilp_cover`` (``scipy.optimize.milp`` arguments), to build once for
+    both ``lp_lower_bound`` and ``ilp_cover`` (~0.07 s on a 512 x 2048 matrix)."""
+    return _program(np.asarray(matrix, dtype=float), check_reachable(matrix, target, need), need)
 
 
 def _program(strength: np.ndarray, needed: int, need: float) -> dict:

@@ -12,8 +12,8 @@ from sponge.exceptions import InputError
 from sponge.model.base import ContactModel
 from sponge.perception.camera import PointCloud
 from sponge.plan.candidates import DEFAULT_YAWS_DEG, Candidates, candidates_at, fits, make_candidates
-from sponge.plan.cover import (OUT_OF_REACH, Cover, check_reachable, covered_by, greedy_cover, ilp_cover,
-                               lp_lower_bound, needed_points, random_covers, reaches)
+from sponge.plan.cover import (OUT_OF_REACH, Cover, check_reachable, cover_program, covered_by, greedy_cover,
+                               ilp_cover, lp_lower_bound, needed_points, random_covers, reaches)
 from sponge.plan.shorten import shorten_tour
 from sponge.plan.strokes import StrokePredictor, prune_with_strokes
 from sponge.plan.tour import path_length, routing_tour, two_opt
@@ -190,9 +190,11 @@ def plan_coverage(cloud: PointCloud, model: ContactModel, settings: PlanSettings
             target_used = None if settings.out_of_reach == "max" or needed == 0 else needed / len(cloud)
         # The LP bound takes as long as the cover and the tour on some dishes (0.6 s on the built-in
         # bowl); HiGHS releases the GIL, so it is solved beside them, on the other core.
+        program = cover_program(matrix, target_used, need)
         with ThreadPoolExecutor(max_workers=1) as pool:
-            bound = pool.submit(_timed, lp_lower_bound, matrix, target_used, need)
-            cover: Cover = (ilp_cover(matrix, target_used, settings.time_limit, need, lower_bound=False)
+            bound = pool.submit(_timed, lp_lower_bound, matrix, target_used, need, program)
+            cover: Cover = (ilp_cover(matrix, target_used, settings.time_limit, need, lower_bound=False,
+                                      program=program)
                             if settings.planner == "ilp" else greedy_cover(matrix, target_used, need))
             timings["cover"] = cover.solve_time
             tic = time.perf_counter()  # the tour: rows come back in visiting order
