@@ -61,6 +61,25 @@ def test_execute_cli_measures_a_plan(capsys, tmp_path):
         assert w["yaw_deg"] == pytest.approx(planned_waypoint["yaw_deg"] + turn, abs=1e-3)
 
 
+def test_execute_in_passes_wipes_what_the_first_pass_missed(capsys, tmp_path):
+    out = tmp_path / "plan"
+    assert main(["plan", "--dish", "bowl", "--points", "1024", "--centres", "32", "--target", "0.9",
+                 "--out", str(out)]) == 0
+    record = json.loads((out / "plan.json").read_text())
+    record["waypoints"] = record["waypoints"][:3]  # a plan that leaves most of the bowl dirty
+    (out / "short.json").write_text(json.dumps(record))
+    capsys.readouterr()
+    assert main(["execute", "--plan", str(out / "short.json"), "--passes", "3", "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    after = summary["coverage_after_pass"]
+    assert summary["passes"] >= 2 and summary["waypoints_per_pass"][0] == 3 and after[0] < 0.6
+    assert all(a < b for a, b in zip(after, after[1:])) and after[-1] == summary["coverage"] >= 0.85
+    assert summary["waypoints"] == sum(summary["waypoints_per_pass"]) == len(summary["per_waypoint"])
+    assert [w["pass"] for w in summary["per_waypoint"]] == sorted(w["pass"] for w in summary["per_waypoint"])
+    # A pass stops once the target is met: only the last may end above it by more than its last press.
+    assert all(a < 0.9 for a in after[:-1])
+
+
 def test_execute_refuses_what_it_cannot_run(capsys, tmp_path):
     cloud = capture(make_dish("plate"), 1024)
     np.save(tmp_path / "scan.npy", np.c_[cloud.points, cloud.normals])

@@ -325,3 +325,18 @@ def test_confident_cover_presses_uncertain_points_twice():
         assert sorted(cover.rows) == [0, 1, 2] and cover.covered.all()
     with pytest.raises(InputError, match="best reachable is 0.5000"):
         greedy_cover(strength, 1.0, -np.log1p(-0.9))  # 0.84 < 0.9: points 0-2 out of reach
+
+
+@pytest.mark.parametrize("planner", ["ilp", "paper"])
+def test_points_already_clean_get_no_presses_and_count_toward_the_target(plate_cloud, planner):
+    settings = PlanSettings(planner=planner, centres=48, target=0.9, n_sets=4)
+    model = RigidFootprint()
+    full = plan_coverage(plate_cloud, model, settings)
+    clean = plate_cloud.points[:, 0] > 0  # one half seen clean after an earlier pass
+    rest = plan_coverage(plate_cloud, model, settings, clean=clean)
+    assert len(rest) < len(full) and rest.coverage >= 0.9 and rest.covered[clean].all()
+    # Every press is for the dirty half: each touches some of it.
+    assert all((contact & ~clean).any() for contact in rest.maps)
+    assert plan_coverage(plate_cloud, model, settings, clean=np.ones(len(plate_cloud), bool)).indices.size == 0
+    with pytest.raises(InputError, match="bool mask"):
+        plan_coverage(plate_cloud, model, settings, clean=clean[:10])

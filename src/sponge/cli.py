@@ -298,19 +298,27 @@ def cmd_execute(args) -> int:
 
     record = read_plan(args.plan)
     slide = args.slide or bool(record["settings"].get("strokes"))  # a stroke plan counts on its slides
-    result = execute_record(record, slide=slide, retries=args.retries)
-    summary = result.summary()
+    if args.passes > 1:
+        from sponge.check.passes import wipe_record
+        from sponge.sim.sponge_body import SpongeSpec
+
+        model = resolve_model(record["model"]["path"], SpongeSpec.from_dict(record["sponge"]))
+        wiped = wipe_record(record, model, args.passes, slide=slide, retries=args.retries)
+        result, summary, indices = wiped.execution, wiped.summary(), wiped.indices
+    else:
+        result = execute_record(record, slide=slide, retries=args.retries)
+        summary, indices = result.summary(), presses_from_record(record)[0]
     summary["predicted_coverage"] = record["summary"]["predicted_coverage"]
     if args.png:
         from sponge.sim.sponge_body import SpongeSpec
         from sponge.viz.plan_png import save_plan_png
 
         cloud = cloud_from_record(record)
-        indices, _ = presses_from_record(record)
         title = (f"{record['dish']['name']}: executed {summary['waypoints']} presses, measured coverage "
                  f"{summary['coverage']:.1%} (predicted {summary['predicted_coverage']:.1%}), "
                  f"{summary['failed_presses']} failed" +
-                 (f", {summary['retried_presses']} pressed again turned" if summary["retried_presses"] else ""))
+                 (f", {summary['retried_presses']} pressed again turned" if summary["retried_presses"] else "") +
+                 (f", in {summary['passes']} passes" if summary.get("passes", 1) > 1 else ""))
         # The footprints as pressed: a retried press at the yaw that counted.
         save_plan_png(args.png, cloud, indices, result.yaws, (result.contact | result.swept).sum(axis=0),
                       SpongeSpec.from_dict(record["sponge"]).size, title, record.get("start"), counted="measured")
@@ -321,12 +329,17 @@ def cmd_execute(args) -> int:
           f"{summary['predicted_coverage']:.2%}) with {summary['waypoints']} presses, {summary['failed_presses']} "
           f"failed ({summary['retried_presses']} tried again), path {summary['path_length_m']:.3f} m, "
           f"{summary['wall_time_s']:.1f} s")
+    if "passes" in summary:
+        print(f"  {summary['passes']} pass(es) of {', '.join(map(str, summary['waypoints_per_pass']))} presses, "
+              f"coverage after each {', '.join(f'{c:.2%}' for c in summary['coverage_after_pass'])}; planned "
+              f"path {summary['planned_path_length_m']:.3f} m")
     for w in summary["per_waypoint"]:
         state = "ok" if w["converged"] else f"FAILED: {w['failure']}"
         if w["retries"]:
             state += f" after {w['retries']} more (turned to {w['yaw_deg']:.0f} deg)"
         swept = f", {w['swept_points']:4d} swept on the way" if slide else ""
-        print(f"  {w['order'] + 1:3d}: {w['contact_points']:4d} points pressed{swept}, {w['new_points']:4d} new  {state}"
+        where = f" (pass {w['pass'] + 1})" if "pass" in w else ""
+        print(f"  {w['order'] + 1:3d}{where}: {w['contact_points']:4d} points pressed{swept}, {w['new_points']:4d} new  {state}"
               + (f" ({w['slide_failure']})" if w["slide_failure"] else ""))
     return 0
 
@@ -348,7 +361,7 @@ def cmd_benchmark(args) -> int:
                              planners=names(args.planners), models=names(args.models), target=_target(args.target),
                              centres=args.centres, seed=args.seed, paper_model=args.paper_model,
                              confidence=args.confidence, slide=args.slide, strokes=args.strokes,
-                             out_of_reach=args.out_of_reach, retries=args.retries)
+                             out_of_reach=args.out_of_reach, retries=args.retries, passes=args.passes)
     rows = run_benchmark(spec, args.out, log=(lambda text: None) if args.json else print)
     outputs = save_outputs(rows, args.out)
     if args.json:
@@ -495,6 +508,9 @@ def build_parser() -> argparse.ArgumentParser:
     x.add_argument("--slide", action="store_true", help="stay pressed and slide between waypoints")
     x.add_argument("--retries", type=int, default=0, choices=[0, 1, 2],
                    help="press a failed waypoint again turned +45 degrees, then -45 (default 0: no retry)")
+    x.add_argument("--passes", type=int, default=1, choices=range(1, 6), metavar="1..5",
+                   help="wipe again what the physics says a pass missed, planned with the plan's model and "
+                        "settings, up to this many passes in all (default 1: the plan as it is)")
     x.add_argument("--json", action="store_true", help="print one JSON object")
     x.add_argument("--png", help="write a picture of the measured coverage here")
     x.set_defaults(func=cmd_execute)
@@ -517,6 +533,8 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--strokes", action="store_true", help="plan greedy/ilp for sliding between presses (implies --slide)")
     b.add_argument("--retries", type=int, default=0, choices=[0, 1, 2],
                    help="execution presses a failed waypoint again turned +45, then -45 degrees (default 0)")
+    b.add_argument("--passes", type=int, default=1, choices=range(1, 6), metavar="1..5",
+                   help="wipe again what a pass really missed, up to this many passes (default 1: open loop)")
     b.add_argument("--quick", action="store_true", help="a small version (one plate placement) for tests")
     b.add_argument("--out", required=True, help="folder for results.json, table.md and the plot (resumes)")
     b.add_argument("--json", action="store_true", help="print one JSON object")

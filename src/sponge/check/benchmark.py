@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sponge.check.execute import execute
+from sponge.check.passes import MAX_PASSES, replanner, wipe_in_passes
 from sponge.exceptions import InputError
 from sponge.geometry.dishes import Dish, place_dish
 from sponge.geometry.mesh_io import resolve_dish
@@ -46,6 +46,8 @@ class BenchmarkSpec:
         slide: Execute with the sponge sliding between waypoints (``execute(slide=True)``).
         strokes: Plan greedy/ilp for sliding (``PlanSettings.strokes``); implies ``slide``.
         retries: Failed presses pressed again turned (``execute(retries=...)``).
+        passes: Wipe in up to this many passes, each planned for what the earlier ones really missed
+            (``check/passes.py``); 1: the plan executed open loop, as in the paper.
     """
 
     dishes: tuple[str, ...] = ("bowl", "plate", "pan", "square")
@@ -65,6 +67,7 @@ class BenchmarkSpec:
     slide: bool = False
     strokes: bool = False
     retries: int = 0
+    passes: int = 1
 
     def __post_init__(self):
         for p in self.planners:
@@ -77,6 +80,8 @@ class BenchmarkSpec:
             raise InputError("the paper model needs trained weights: give --paper-model DIR (sponge train --arch paper)")
         if self.out_of_reach not in ("max", "scale"):
             raise InputError(f"unknown --out-of-reach {self.out_of_reach!r} for a benchmark; use max or scale")
+        if not 1 <= self.passes <= MAX_PASSES:
+            raise InputError(f"--passes must be 1..{MAX_PASSES}, got {self.passes}")
         if self.placements < 1:
             raise InputError(f"--placements must be at least 1, got {self.placements}")
 
@@ -142,15 +147,19 @@ def run_benchmark(spec: BenchmarkSpec, out: str | Path, log=print) -> list[dict]
                                         strokes=spec.strokes and planner != "paper" and model_name != "oracle",
                                         out_of_reach=spec.out_of_reach)
                 plan = plan_coverage(cloud, model, settings)
-                run = execute(dish, cloud, plan.indices, plan.yaws, slide=spec.slide or spec.strokes,
-                              retries=spec.retries)
-                row = dict(dish=base.name, placement=k, model=model_name, planner=planner, waypoints=len(plan),
+                wiped = wipe_in_passes(dish, cloud, plan.indices, plan.yaws, plan.path_length,
+                                       replanner(cloud, model, settings), spec.target, spec.passes,
+                                       slide=spec.slide or spec.strokes, retries=spec.retries)
+                run = wiped.execution
+                row = dict(dish=base.name, placement=k, model=model_name, planner=planner, waypoints=len(run.contact),
                            lower_bound=plan.lower_bound, predicted_coverage=round(plan.coverage, 5),
                            coverage=round(run.coverage, 5), failed_presses=int((~run.converged).sum()),
                            retried_presses=int((run.retries > 0).sum()),
-                           path_length_m=round(plan.path_length, 4), plan_time_s=plan.timings["total"],
+                           path_length_m=round(wiped.planned_path, 4), plan_time_s=plan.timings["total"],
                            execute_time_s=round(run.wall_time, 2),
-                           target_used="max" if plan.target_used is None else round(plan.target_used, 5))
+                           target_used="max" if plan.target_used is None else round(plan.target_used, 5),
+                           passes=wiped.passes, first_pass_coverage=round(wiped.coverage_after[0], 5),
+                           first_pass_waypoints=len(plan))
                 rows.append(row)
                 write_json(results_path, {"spec": spec.key(), "rows": rows,
                                           "updated": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())})

@@ -180,7 +180,7 @@ def _solve_relaxation(program: dict) -> int:
 
 
 def random_covers(predict, fits, n_points: int, target: float, n_sets: int = 50, seed: int = 0,
-                  max_presses: int = 500) -> tuple[list[tuple[int, float]], np.ndarray, int]:
+                  max_presses: int = 500, clean=None) -> tuple[list[tuple[int, float]], np.ndarray, int]:
     """The SPONGE paper's planner: ``n_sets`` random bottom-up covers; the one with fewest presses wins.
 
     Each cover repeats: pick a random uncovered point and a random yaw in [-90, 90) degrees, predict
@@ -192,6 +192,7 @@ def random_covers(predict, fits, n_points: int, target: float, n_sets: int = 50,
     Args:
         predict: (indices, yaws) -> (K, N) bool maps.
         fits: (index, yaw) -> bool.
+        clean: (N,) bool points covered before the first press (None: none).
 
     Returns:
         The winning cover as (index, yaw) presses, their (W, N) maps, and how many maps were predicted
@@ -200,6 +201,8 @@ def random_covers(predict, fits, n_points: int, target: float, n_sets: int = 50,
     needed = needed_points(target, n_points)
     rng = np.random.default_rng(seed)
     covered = np.zeros((n_sets, n_points), dtype=bool)
+    if clean is not None:
+        covered[:] = clean
     hopeless = np.zeros((n_sets, n_points), dtype=bool)
     presses: list[list[tuple[int, float]]] = [[] for _ in range(n_sets)]
     maps_of: list[list[np.ndarray]] = [[] for _ in range(n_sets)]

@@ -137,9 +137,15 @@ def check_cloud(cloud: PointCloud) -> None:
 
 
 def plan_coverage(cloud: PointCloud, model: ContactModel, settings: PlanSettings = PlanSettings(),
-                  start=None, sponge: SpongeSpec = SpongeSpec(), spec: PressSpec = PressSpec()) -> Plan:
-    """Plan presses that cover ``settings.target`` of ``cloud`` with as few presses as possible."""
+                  start=None, sponge: SpongeSpec = SpongeSpec(), spec: PressSpec = PressSpec(),
+                  clean=None) -> Plan:
+    """Plan presses that cover ``settings.target`` of ``cloud`` with as few presses as possible.
+
+    ``clean``: (N,) bool points already clean (seen so after an earlier pass): they count as covered
+    and no press is planned for them, so the plan covers the target with presses on the rest.
+    """
     check_cloud(cloud)
+    clean = _clean_mask(clean, len(cloud))
     began = time.perf_counter()
     timings = {}
 
@@ -163,11 +169,11 @@ def plan_coverage(cloud: PointCloud, model: ContactModel, settings: PlanSettings
             return probabilities(indices, yaws) >= model.threshold
 
         presses, maps, scored = random_covers(predict, lambda i, y: fits(cloud, i, y, sponge, spec), len(cloud),
-                                              settings.target, settings.n_sets, settings.seed)
+                                              settings.target, settings.n_sets, settings.seed, clean=clean)
         timings["cover"] = time.perf_counter() - began
         indices = np.array([p[0] for p in presses], dtype=int)
         yaws = np.array([p[1] for p in presses], dtype=float)
-        covered = maps.any(axis=0)
+        covered = maps.any(axis=0) | clean
         lower_bound, unreachable, target_used = None, np.zeros(0, dtype=int), settings.target
         tic = time.perf_counter()
         order = two_opt(cloud.points[indices], start)
@@ -183,11 +189,20 @@ def plan_coverage(cloud: PointCloud, model: ContactModel, settings: PlanSettings
                                            sponge, spec)
         timings["predict"] = time.perf_counter() - tic
         matrix = strengths(probs)
+        # Clean points need nothing more: their columns are covered whatever the presses.
+        matrix[:, clean] = need
         unreachable = np.flatnonzero(~covered_by(matrix, np.arange(len(matrix)), need))
         needed = check_reachable(matrix, settings.target, need, settings.out_of_reach)
         target_used = settings.target
         if settings.target is not None and needed < needed_points(settings.target, len(cloud)):  # out of reach
             target_used = None if settings.out_of_reach == "max" or needed == 0 else needed / len(cloud)
+        if clean.sum() >= needed:  # clean enough already (or nothing dirty is in reach)
+            timings["total"] = time.perf_counter() - began
+            return Plan(indices=np.zeros(0, dtype=int), yaws=np.zeros(0), maps=np.zeros((0, len(cloud)), dtype=bool),
+                        covered=clean.copy(), counts=np.zeros(len(cloud), dtype=int), lower_bound=0,
+                        candidates=len(candidates), unreachable=unreachable, path_length=0.0,
+                        target_used=target_used, timings={k: round(v, 4) for k, v in timings.items()},
+                        settings=settings)
         # The LP bound takes as long as the cover and the tour on some dishes (0.6 s on the built-in
         # bowl); HiGHS releases the GIL, so it is solved beside them, on the other core.
         program = cover_program(matrix, target_used, need)
@@ -219,6 +234,16 @@ def plan_coverage(cloud: PointCloud, model: ContactModel, settings: PlanSettings
                 lower_bound=lower_bound, candidates=int(scored), unreachable=unreachable,
                 path_length=path_length(cloud.points, indices, start), target_used=target_used,
                 timings={k: round(v, 4) for k, v in timings.items()}, settings=settings)
+
+
+def _clean_mask(clean, n_points: int) -> np.ndarray:
+    if clean is None:
+        return np.zeros(n_points, dtype=bool)
+    clean = np.asarray(clean)
+    if clean.shape != (n_points,) or clean.dtype != bool:
+        raise InputError(f"the clean points must be a bool mask over the cloud's {n_points} points, "
+                         f"got {clean.dtype} of shape {clean.shape}")
+    return clean
 
 
 def _timed(function, *args):

@@ -1,0 +1,137 @@
+"""Wiping in passes: execute a plan, see what is still dirty, plan again for that, press again.
+
+SPONGE executes its plans open loop and leaves contact feedback to future work. Here, after each
+pass, the points the sponge really touched count as clean (in the physics its measured contact; on
+a robot, what a camera sees wiped off, ``sponge image-coverage``), and the planner covers the target
+again with presses on the rest only, starting from where the last pass ended.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from sponge.check.execute import Execution, execute
+from sponge.exceptions import InputError
+from sponge.geometry.dishes import Dish
+from sponge.model.base import ContactModel
+from sponge.perception.camera import PointCloud
+from sponge.plan.cover import needed_points
+from sponge.plan.planner import PlanSettings, plan_coverage
+from sponge.plan.tour import path_length
+from sponge.sim.press import PressSpec
+from sponge.sim.sponge_body import SpongeSpec
+
+MAX_PASSES = 5
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class PassesRun:
+    """What wiping in passes did.
+
+    Attributes:
+        execution: Every pass's presses, in the order pressed (its ``path_length`` includes the way
+            from each pass's last press to the next pass's first).
+        indices: (W,) cloud indices of the presses, in the order pressed.
+        pass_of: (W,) int pass (0 = the first plan) of each press.
+        coverage_after: Measured coverage after each pass.
+        planned_path: The plans' paths joined end to start (m).
+    """
+
+    execution: Execution
+    indices: np.ndarray
+    pass_of: np.ndarray
+    coverage_after: list[float]
+    planned_path: float
+
+    @property
+    def passes(self) -> int:
+        return len(self.coverage_after)
+
+    def summary(self) -> dict:
+        summary = self.execution.summary()
+        for waypoint, k in zip(summary["per_waypoint"], self.pass_of):
+            waypoint["pass"] = int(k)
+        return {**summary, "passes": self.passes,
+                "coverage_after_pass": [round(c, 6) for c in self.coverage_after],
+                "waypoints_per_pass": np.bincount(self.pass_of, minlength=self.passes).tolist(),
+                "planned_path_length_m": round(self.planned_path, 5)}
+
+
+def replanner(cloud: PointCloud, model: ContactModel, settings: PlanSettings, sponge: SpongeSpec = SpongeSpec(),
+              spec: PressSpec = PressSpec()):
+    """``replan(start, clean) -> Plan`` for ``wipe_in_passes``: the same planner, the clean points left out."""
+    return lambda start, clean: plan_coverage(cloud, model, settings, start, sponge, spec, clean=clean)
+
+
+def wipe_in_passes(dish: Dish, cloud: PointCloud, indices, yaws, planned_path: float, replan, target: float | None,
+                   passes: int = 2, slide: bool = False, retries: int = 0, sponge: SpongeSpec = SpongeSpec(),
+                   spec: PressSpec = PressSpec()) -> PassesRun:
+    """Execute the presses ``indices, yaws`` (a plan of path ``planned_path``), then up to ``passes - 1``
+    more plans (``replan``) for what the physics says they missed.
+
+    A further pass is planned only while the measured coverage is below ``target`` (None: until no
+    plan is left), from the last press, with the points touched so far counted clean; it stops early
+    once the planner has nothing left in reach to press.
+    """
+    if not 1 <= passes <= MAX_PASSES:
+        raise InputError(f"--passes must be 1..{MAX_PASSES} (1: execute the plan as it is), got {passes}")
+    needed = len(cloud) if target is None else needed_points(target, len(cloud))
+    indices, yaws = np.asarray(indices, dtype=int), np.asarray(yaws, dtype=float)
+    runs, pressed, pass_of, coverage_after, leads = [], [], [], [], 0.0
+    clean = np.zeros(len(cloud), dtype=bool)
+    for k in range(passes):
+        if k > 0:
+            if clean.sum() >= needed or not len(indices):
+                break
+            last = cloud.points[indices[-1]]
+            plan = replan(last, clean)
+            if len(plan) == 0:
+                break
+            indices, yaws = plan.indices, plan.yaws
+            planned_path += plan.path_length  # from ``last`` on
+            leads += float(np.linalg.norm(cloud.points[indices[0]] - last))
+        run = execute(dish, cloud, indices, yaws, sponge, spec, slide=slide, retries=retries)
+        runs.append(run)
+        pressed.append(indices)
+        pass_of += [k] * len(indices)
+        clean |= run.covered
+        coverage_after.append(float(clean.mean()))
+    return PassesRun(_joined(runs, leads), np.concatenate(pressed), np.array(pass_of, dtype=int), coverage_after,
+                     planned_path)
+
+
+def wipe_record(record: dict, model: ContactModel, passes: int, slide: bool = False, retries: int = 0) -> PassesRun:
+    """``wipe_in_passes`` for a loaded plan file, replanned with its own settings and ``model``."""
+    from sponge.check.execute import dish_for_plan
+    from sponge.plan.plan_file import cloud_from_record, presses_from_record
+
+    dish = dish_for_plan(record)
+    cloud = cloud_from_record(record)
+    indices, yaws = presses_from_record(record)
+    fields = {f.name for f in dataclasses.fields(PlanSettings)}
+    saved = {k: v for k, v in record["settings"].items() if k in fields}
+    settings = PlanSettings(**{**saved, "yaws_deg": tuple(saved.get("yaws_deg", PlanSettings().yaws_deg))})
+    sponge, spec = SpongeSpec.from_dict(record["sponge"]), PressSpec(**record["press"])
+    start = record.get("start")
+    run = wipe_in_passes(dish, cloud, indices, yaws, path_length(cloud.points, indices, start),
+                         replanner(cloud, model, settings, sponge, spec), settings.target, passes, slide, retries,
+                         sponge, spec)
+    if start is not None and len(indices):  # the way from the start to the first press, as execute_record
+        lead = float(np.linalg.norm(cloud.points[indices[0]] - np.asarray(start, dtype=float)))
+        run = dataclasses.replace(run, execution=dataclasses.replace(
+            run.execution, path_length=run.execution.path_length + lead))
+    return run
+
+
+def _joined(runs: list[Execution], leads: float) -> Execution:
+    def cat(field):
+        return np.concatenate([getattr(r, field) for r in runs])
+
+    return Execution(contact=np.vstack([r.contact for r in runs]), converged=cat("converged"),
+                     failures=[f for r in runs for f in r.failures],
+                     path_length=sum(r.path_length for r in runs) + leads,
+                     wall_time=sum(r.wall_time for r in runs), swept=np.vstack([r.swept for r in runs]),
+                     slide_failures=[f for r in runs for f in r.slide_failures], retries=cat("retries"),
+                     yaws=cat("yaws"))
