@@ -193,7 +193,9 @@ def aggregate(rows: list[dict]) -> list[dict]:
             plan_time_s=statistics.median(m["plan_time_s"] for m in members),
             failed_presses=sum(m["failed_presses"] for m in members),
             retried_presses=sum(m.get("retried_presses", 0) for m in members),  # rows from before retries: 0
-            reachable_only=sum(m["target_used"] == "max" for m in members)))
+            reachable_only=sum(m["target_used"] == "max" for m in members),
+            wiped_again=sum(m.get("passes", 1) > 1 for m in members),  # rows from before passes: one pass
+            first_pass_coverage=statistics.mean(m.get("first_pass_coverage", m["coverage"]) for m in members)))
     return table
 
 
@@ -201,8 +203,13 @@ def markdown_table(table: list[dict]) -> str:
     lines = ["| dish | model | planner | runs | executed coverage % (min) | predicted % | waypoints | path m | "
              "plan s | failed presses (retried) | notes |", "|---|---|---|---:|---:|---:|---:|---:|---:|---:|---|"]
     for e in table:
-        note = (f"{e['reachable_only']} plan(s): target out of reach, every reachable point planned"
-                if e["reachable_only"] else "")
+        notes = []
+        if e["reachable_only"]:
+            notes.append(f"{e['reachable_only']} plan(s): target out of reach, every reachable point planned")
+        if e["wiped_again"]:
+            notes.append(f"{e['wiped_again']} run(s) wiped in more than one pass; after the first "
+                         f"{e['first_pass_coverage'] * 100:.2f}%")
+        note = "; ".join(notes)
         lines.append(
             f"| {e['dish']} | {e['model']} | {e['planner']} | {e['runs']} | {e['coverage'] * 100:.2f} "
             f"({e['coverage_min'] * 100:.1f}) | {e['predicted_coverage'] * 100:.2f} | {e['waypoints']:.1f} | "
