@@ -340,3 +340,32 @@ def test_points_already_clean_get_no_presses_and_count_toward_the_target(plate_c
     assert plan_coverage(plate_cloud, model, settings, clean=np.ones(len(plate_cloud), bool)).indices.size == 0
     with pytest.raises(InputError, match="bool mask"):
         plan_coverage(plate_cloud, model, settings, clean=clean[:10])
+
+
+def test_replan_covers_what_a_mask_leaves_dirty_and_refuses_bad_masks(capsys, tmp_path):
+    first = tmp_path / "first"
+    assert main(["plan", "--dish", "plate", "--points", "1024", "--centres", "32", "--model", "rigid",
+                 "--planner", "greedy", "--target", "0.9", "--out", str(first), "--json"]) == 0
+    planned = json.loads(capsys.readouterr().out)
+    record = read_plan(first / "plan.json")
+    seen = sorted({i for w in record["waypoints"][:4] for i in w["predicted_points"]})  # wiped: 4 presses
+    np.save(tmp_path / "clean.npy", np.array(seen))
+    again = tmp_path / "again"
+    assert main(["replan", "--plan", str(first / "plan.json"), "--clean", str(tmp_path / "clean.npy"),
+                 "--out", str(again), "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    new = read_plan(again / "plan.json")
+    assert 0 < summary["waypoints"] < planned["waypoints"] and summary["predicted_coverage"] >= 0.9
+    assert new["replanned_from"]["clean_points"] == len(seen) and new["start"] == record["waypoints"][-1]["position"]
+    assert new["cloud"] == record["cloud"] and (again / "plan.png").stat().st_size > 0
+    mask = np.zeros(1024, bool)
+    mask[seen] = True
+    for points in (mask[:100], np.array([5, 2000])):
+        np.save(tmp_path / "bad.npy", points)
+        assert main(["replan", "--plan", str(first / "plan.json"), "--clean", str(tmp_path / "bad.npy"),
+                     "--out", str(tmp_path / "x")]) == 2
+        err = capsys.readouterr().err
+        assert "--clean" in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "x").exists()
+    assert main(["replan", "--plan", str(first / "plan.json"), "--clean", str(tmp_path / "clean.npy"),
+                 "--out", str(first)]) == 2  # would overwrite the plan it replans

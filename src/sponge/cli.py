@@ -220,7 +220,7 @@ def cmd_plan(args) -> int:
 
     from sponge.geometry.dishes import place_dish
     from sponge.perception.camera import capture
-    from sponge.plan.plan_file import plan_record, write_json
+    from sponge.plan.plan_file import plan_record
     from sponge.plan.planner import PLANNERS, PlanSettings, plan_coverage
     from sponge.sim.press import PressSpec
     from sponge.sim.sponge_body import SpongeSpec
@@ -271,17 +271,25 @@ def cmd_plan(args) -> int:
     record = plan_record(plan, cloud, dish={"name": name, "source": source}, model=_model_record(args.model, model),
                          sponge=dataclasses.asdict(sponge), press=press.to_dict(), start=start,
                          command=["sponge", *sys.argv[1:]])
-    out.mkdir(parents=True, exist_ok=True)
-    write_json(out / "plan.json", record)
-    summary = record["summary"]
-    title = (f"{name}: {summary['waypoints']} presses ({args.planner}, {model.name} model), predicted coverage "
-             f"{summary['predicted_coverage']:.1%}, path {summary['path_length_m']:.2f} m")
+    return _write_plan(out, record, plan, cloud, model.name, sponge.size, start, args.json)
+
+
+def _write_plan(out: Path, record: dict, plan, cloud, model_name: str, sponge_size, start, as_json: bool,
+                clean=None) -> int:
+    """``plan.json``, ``plan.png`` and ``plan.html`` into ``out``, and the summary printed."""
+    from sponge.plan.plan_file import write_json
     from sponge.viz.plan_html import save_plan_html
     from sponge.viz.plan_png import save_plan_png
 
-    save_plan_png(out / "plan.png", cloud, plan.indices, plan.yaws, plan.counts, sponge.size, title, start)
-    save_plan_html(out / "plan.html", cloud, plan.indices, plan.yaws, plan.counts, sponge.size, title, start)
-    if args.json:
+    out.mkdir(parents=True, exist_ok=True)
+    write_json(out / "plan.json", record)
+    summary, name = record["summary"], record["dish"]["name"]
+    title = (f"{name}: {summary['waypoints']} presses ({summary['planner']}, {model_name} model), predicted coverage "
+             f"{summary['predicted_coverage']:.1%}, path {summary['path_length_m']:.2f} m")
+    counts = plan.counts if clean is None else plan.counts + clean  # clean points drawn as covered once
+    save_plan_png(out / "plan.png", cloud, plan.indices, plan.yaws, counts, sponge_size, title, start)
+    save_plan_html(out / "plan.html", cloud, plan.indices, plan.yaws, counts, sponge_size, title, start)
+    if as_json:
         print(json.dumps({k: v for k, v in summary.items() if k != "timings"} | {"out": str(out)}))
         return 0
     bound = "" if summary["lower_bound"] is None else f" (lower bound {summary['lower_bound']})"
@@ -290,6 +298,58 @@ def cmd_plan(args) -> int:
           f"{summary['unreachable_points']} points no candidate reaches, {summary['plan_time_s']:.2f} s")
     print(f"wrote {out / 'plan.json'}, {out / 'plan.png'}, {out / 'plan.html'}")
     return 0
+
+
+def _clean_points(path: str, n_points: int):
+    """A mask of the clean points from FILE: a .npy bool mask or cloud indices, or a text file of indices."""
+    import numpy as np
+
+    file = Path(path)
+    if not file.is_file():
+        raise SpongeError(f"--clean file {path!r} does not exist")
+    try:
+        values = np.load(file, allow_pickle=False) if file.suffix == ".npy" else \
+            np.loadtxt(file, delimiter=None if file.suffix != ".csv" else ",", ndmin=1)
+    except ValueError as exc:
+        raise SpongeError(f"--clean file {path!r} is not a bool mask or a list of cloud indices: {exc}") from None
+    values = np.asarray(values).ravel()
+    if values.dtype == bool:
+        if len(values) != n_points:
+            raise SpongeError(f"--clean mask has {len(values)} entries; the plan's cloud has {n_points} points")
+        return values
+    if values.size and (not np.all(values == np.round(values)) or values.min() < 0 or values.max() >= n_points):
+        raise SpongeError(f"--clean indices must be whole numbers in 0..{n_points - 1} (the plan's cloud points)")
+    mask = np.zeros(n_points, dtype=bool)
+    mask[values.astype(int)] = True
+    return mask
+
+
+def cmd_replan(args) -> int:
+    import numpy as np
+
+    from sponge.plan.plan_file import cloud_from_record, plan_record, read_plan, settings_from_record
+    from sponge.plan.planner import plan_coverage
+    from sponge.sim.press import PressSpec
+    from sponge.sim.sponge_body import SpongeSpec
+
+    record = read_plan(args.plan)
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise SpongeError(f"--out {args.out!r} is a file; give a folder for plan.json, plan.png and plan.html")
+    if out.resolve() == Path(args.plan).resolve().parent:
+        raise SpongeError("--out is the folder of the plan being replanned; give another so that it is kept")
+    cloud = cloud_from_record(record)
+    clean = _clean_points(args.clean, len(cloud))
+    sponge, press = SpongeSpec.from_dict(record["sponge"]), PressSpec(**record["press"])
+    model = resolve_model(record["model"]["path"], sponge)
+    waypoints = record["waypoints"]
+    start = waypoints[-1]["position"] if waypoints else record.get("start")
+    plan = plan_coverage(cloud, model, settings_from_record(record), start, sponge, press, clean=clean)
+    again = plan_record(plan, cloud, dish=record["dish"], model=record["model"], sponge=record["sponge"],
+                        press=record["press"], start=start, command=["sponge", *sys.argv[1:]])
+    again["replanned_from"] = {"plan": str(args.plan), "clean_points": int(clean.sum())}
+    return _write_plan(out, again, plan, cloud, model.name, sponge.size, None if start is None else np.asarray(start),
+                       args.json, clean)
 
 
 def cmd_execute(args) -> int:
@@ -502,6 +562,14 @@ def build_parser() -> argparse.ArgumentParser:
     pl.add_argument("--out", required=True, help="folder for plan.json, plan.png and plan.html")
     pl.add_argument("--json", action="store_true", help="print a one-object JSON summary")
     pl.set_defaults(func=cmd_plan)
+
+    rp = sub.add_parser("replan", help="plan again for what is still dirty after a plan was wiped")
+    rp.add_argument("--plan", required=True, help="plan.json of the pass that was wiped")
+    rp.add_argument("--clean", required=True, help="the plan's cloud points seen clean: a .npy bool mask or "
+                    "index array, or a .txt/.csv of cloud indices")
+    rp.add_argument("--out", required=True, help="folder for the new plan.json, plan.png and plan.html")
+    rp.add_argument("--json", action="store_true", help="print a one-object JSON summary")
+    rp.set_defaults(func=cmd_replan)
 
     x = sub.add_parser("execute", help="execute a plan in the physics and measure the coverage it gets")
     x.add_argument("--plan", required=True, help="plan.json written by 'sponge plan'")

@@ -105,14 +105,12 @@ def wipe_in_passes(dish: Dish, cloud: PointCloud, indices, yaws, planned_path: f
 def wipe_record(record: dict, model: ContactModel, passes: int, slide: bool = False, retries: int = 0) -> PassesRun:
     """``wipe_in_passes`` for a loaded plan file, replanned with its own settings and ``model``."""
     from sponge.check.execute import dish_for_plan
-    from sponge.plan.plan_file import cloud_from_record, presses_from_record
+    from sponge.plan.plan_file import cloud_from_record, presses_from_record, settings_from_record
 
     dish = dish_for_plan(record)
     cloud = cloud_from_record(record)
     indices, yaws = presses_from_record(record)
-    fields = {f.name for f in dataclasses.fields(PlanSettings)}
-    saved = {k: v for k, v in record["settings"].items() if k in fields}
-    settings = PlanSettings(**{**saved, "yaws_deg": tuple(saved.get("yaws_deg", PlanSettings().yaws_deg))})
+    settings = settings_from_record(record)
     sponge, spec = SpongeSpec.from_dict(record["sponge"]), PressSpec(**record["press"])
     start = record.get("start")
     run = wipe_in_passes(dish, cloud, indices, yaws, path_length(cloud.points, indices, start),

@@ -140,6 +140,17 @@ def presses_from_record(record: dict) -> tuple[list[int], list[float]]:
             [float(np.radians(w["yaw_deg"])) for w in record["waypoints"]])
 
 
+def settings_from_record(record: dict):
+    """The ``PlanSettings`` a plan record was made with (settings added since take their defaults)."""
+    import dataclasses
+
+    from sponge.plan.planner import PlanSettings
+
+    fields = {f.name for f in dataclasses.fields(PlanSettings)}
+    saved = {k: v for k, v in record.get("settings", {}).items() if k in fields}
+    return PlanSettings(**{**saved, "yaws_deg": tuple(saved.get("yaws_deg", PlanSettings().yaws_deg))})
+
+
 def cloud_from_record(record: dict) -> PointCloud:
     c = record["cloud"]
     return PointCloud(np.asarray(c["points"], float), np.asarray(c["normals"], float),
