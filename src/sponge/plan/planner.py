@@ -186,7 +186,7 @@ def plan_coverage(cloud: PointCloud, model: ContactModel, settings: PlanSettings
         probs = probabilities(candidates.indices, candidates.yaws)
         if settings.fill_gaps:
             candidates, probs = _fill_gaps(cloud, probabilities, candidates, probs, strengths, need, settings,
-                                           sponge, spec)
+                                           sponge, spec, clean)
         timings["predict"] = time.perf_counter() - tic
         matrix = strengths(probs)
         # Clean points need nothing more: their columns are covered whatever the presses.
@@ -251,9 +251,9 @@ def _timed(function, *args):
     return function(*args), time.perf_counter() - tic
 
 
-def _fill_gaps(cloud, probabilities, candidates: Candidates, probs, strengths, need, settings, sponge, spec):
-    """Add candidates centred on the points the candidates cannot cover (once), so few stay unreachable."""
-    gaps = np.flatnonzero(~covered_by(strengths(probs), np.arange(len(probs)), need))
+def _fill_gaps(cloud, probabilities, candidates: Candidates, probs, strengths, need, settings, sponge, spec, clean):
+    """Add candidates centred on the dirty points the candidates cannot cover (once), so few stay unreachable."""
+    gaps = np.flatnonzero(~covered_by(strengths(probs), np.arange(len(probs)), need) & ~clean)
     if len(gaps) == 0:
         return candidates, probs
     # One new centre per cluster of gaps: the first gap point left, then those over 1 cm from it, ...
