@@ -73,7 +73,7 @@ def wipe_in_passes(dish: Dish, cloud: PointCloud, indices, yaws, planned_path: f
 
     A further pass is planned only while the measured coverage is below ``target`` (None: until no
     plan is left), from the last press, with the points touched so far counted clean; it stops early
-    once the planner has nothing left in reach to press.
+    once the planner has nothing left in reach to press, or after a pass that cleaned nothing new.
     """
     if not 1 <= passes <= MAX_PASSES:
         raise InputError(f"--passes must be 1..{MAX_PASSES} (1: execute the plan as it is), got {passes}")
@@ -96,8 +96,11 @@ def wipe_in_passes(dish: Dish, cloud: PointCloud, indices, yaws, planned_path: f
         runs.append(run)
         pressed.append(indices)
         pass_of += [k] * len(indices)
+        before = int(clean.sum())
         clean |= run.covered
         coverage_after.append(float(clean.mean()))
+        if k > 0 and clean.sum() == before:  # the model is wrong there: the same plan would come again
+            break
     return PassesRun(_joined(runs, leads), np.concatenate(pressed), np.array(pass_of, dtype=int), coverage_after,
                      planned_path)
 
