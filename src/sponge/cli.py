@@ -310,7 +310,7 @@ def _clean_points(path: str, n_points: int):
     try:
         values = np.load(file, allow_pickle=False) if file.suffix == ".npy" else \
             np.loadtxt(file, delimiter=None if file.suffix != ".csv" else ",", ndmin=1)
-    except ValueError as exc:
+    except (ValueError, UnicodeDecodeError, OSError) as exc:
         raise SpongeError(f"--clean file {path!r} is not a bool mask or a list of cloud indices: {exc}") from None
     values = np.asarray(values).ravel()
     if values.dtype == bool:
