@@ -325,8 +325,6 @@ def _clean_points(path: str, n_points: int):
 
 
 def cmd_replan(args) -> int:
-    import numpy as np
-
     from sponge.plan.plan_file import cloud_from_record, plan_record, read_plan, settings_from_record
     from sponge.plan.planner import plan_coverage
     from sponge.sim.press import PressSpec
@@ -348,8 +346,7 @@ def cmd_replan(args) -> int:
     again = plan_record(plan, cloud, dish=record["dish"], model=record["model"], sponge=record["sponge"],
                         press=record["press"], start=start, command=["sponge", *sys.argv[1:]])
     again["replanned_from"] = {"plan": str(args.plan), "clean_points": int(clean.sum())}
-    return _write_plan(out, again, plan, cloud, model.name, sponge.size, None if start is None else np.asarray(start),
-                       args.json, clean)
+    return _write_plan(out, again, plan, cloud, model.name, sponge.size, start, args.json, clean)
 
 
 def cmd_execute(args) -> int:

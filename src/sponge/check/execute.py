@@ -157,8 +157,12 @@ def execute_record(record: dict, slide: bool = False, retries: int = 0) -> Execu
     press_spec = PressSpec(**record["press"])
     result = execute(dish, cloud, indices, yaws, SpongeSpec.from_dict(record["sponge"]), press_spec, slide=slide,
                      retries=retries)
-    start = record.get("start")
-    if start is not None and len(indices):  # the way from the start to the first press
-        lead = float(np.linalg.norm(cloud.points[indices[0]] - np.asarray(start, dtype=float)))
-        result = dataclasses.replace(result, path_length=result.path_length + lead)
-    return result
+    return with_start_lead(result, cloud, indices, record.get("start"))
+
+
+def with_start_lead(run: Execution, cloud: PointCloud, indices, start) -> Execution:
+    """``run`` with the way from a plan's ``start`` (None: none) to its first press added to its path."""
+    if start is None or not len(indices):
+        return run
+    lead = float(np.linalg.norm(cloud.points[indices[0]] - np.asarray(start, dtype=float)))
+    return dataclasses.replace(run, path_length=run.path_length + lead)

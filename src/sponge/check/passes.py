@@ -107,7 +107,7 @@ def wipe_in_passes(dish: Dish, cloud: PointCloud, indices, yaws, planned_path: f
 
 def wipe_record(record: dict, model: ContactModel, passes: int, slide: bool = False, retries: int = 0) -> PassesRun:
     """``wipe_in_passes`` for a loaded plan file, replanned with its own settings and ``model``."""
-    from sponge.check.execute import dish_for_plan
+    from sponge.check.execute import dish_for_plan, with_start_lead
     from sponge.plan.plan_file import cloud_from_record, presses_from_record, settings_from_record
 
     dish = dish_for_plan(record)
@@ -119,11 +119,7 @@ def wipe_record(record: dict, model: ContactModel, passes: int, slide: bool = Fa
     run = wipe_in_passes(dish, cloud, indices, yaws, path_length(cloud.points, indices, start),
                          replanner(cloud, model, settings, sponge, spec), settings.target, passes, slide, retries,
                          sponge, spec)
-    if start is not None and len(indices):  # the way from the start to the first press, as execute_record
-        lead = float(np.linalg.norm(cloud.points[indices[0]] - np.asarray(start, dtype=float)))
-        run = dataclasses.replace(run, execution=dataclasses.replace(
-            run.execution, path_length=run.execution.path_length + lead))
-    return run
+    return dataclasses.replace(run, execution=with_start_lead(run.execution, cloud, indices, start))
 
 
 def _joined(runs: list[Execution], leads: float) -> Execution:

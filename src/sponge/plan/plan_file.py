@@ -30,6 +30,7 @@ the dish frame: the frame of the cloud the plan was made on, Z up):
 
 from __future__ import annotations
 
+import dataclasses
 import datetime
 import json
 import os
@@ -40,7 +41,7 @@ from scipy.spatial.transform import Rotation
 
 from sponge.exceptions import InputError
 from sponge.perception.camera import PointCloud
-from sponge.plan.planner import Plan
+from sponge.plan.planner import Plan, PlanSettings
 from sponge.sim.frames import tool_rotation
 
 SCHEMA = "sponge.plan/1"
@@ -140,12 +141,8 @@ def presses_from_record(record: dict) -> tuple[list[int], list[float]]:
             [float(np.radians(w["yaw_deg"])) for w in record["waypoints"]])
 
 
-def settings_from_record(record: dict):
+def settings_from_record(record: dict) -> PlanSettings:
     """The ``PlanSettings`` a plan record was made with (settings added since take their defaults)."""
-    import dataclasses
-
-    from sponge.plan.planner import PlanSettings
-
     fields = {f.name for f in dataclasses.fields(PlanSettings)}
     saved = {k: v for k, v in record.get("settings", {}).items() if k in fields}
     return PlanSettings(**{**saved, "yaws_deg": tuple(saved.get("yaws_deg", PlanSettings().yaws_deg))})
