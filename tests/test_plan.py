@@ -9,6 +9,7 @@ from scipy.spatial.transform import Rotation
 from sponge.cli import main
 from sponge.exceptions import InputError
 from sponge.geometry.dishes import dish_from_source, make_dish, place_dish
+from sponge.model.measured import MeasuredWhereKnown
 from sponge.model.rigid import RigidFootprint
 from sponge.perception.camera import capture
 from sponge.perception.cloud_io import cloud_from_points
@@ -340,6 +341,23 @@ def test_points_already_clean_get_no_presses_and_count_toward_the_target(plate_c
     assert plan_coverage(plate_cloud, model, settings, clean=np.ones(len(plate_cloud), bool)).indices.size == 0
     with pytest.raises(InputError, match="bool mask"):
         plan_coverage(plate_cloud, model, settings, clean=clean[:10])
+
+
+def test_presses_already_made_are_known_by_what_they_touched(plate_cloud):
+    settings = PlanSettings(planner="greedy", centres=48, target=0.9)
+    model = RigidFootprint()
+    first = plan_coverage(plate_cloud, model, settings)
+    made = first.indices[:5], first.yaws[:5] + np.pi, np.zeros((5, len(plate_cloud)), bool)  # a half turn: same press
+    made[2][0, :3] = True
+    known = MeasuredWhereKnown(model, *made)
+    probs = known.predict(plate_cloud, first.indices, first.yaws)
+    assert (probs[:5] == made[2]).all()
+    assert np.allclose(probs[5:], model.predict(plate_cloud, first.indices[5:], first.yaws[5:]))
+    # Five presses that touched nothing: the next plan does not offer them again.
+    again = plan_coverage(plate_cloud, known, settings)
+    pairs = {(int(i), round(float(y), 6)) for i, y in zip(again.indices, again.yaws)}
+    assert not pairs & {(int(i), round(float(y), 6)) for i, y in zip(first.indices[:5], first.yaws[:5])}
+    assert again.coverage >= 0.9
 
 
 def test_replan_covers_what_a_mask_leaves_dirty_and_refuses_bad_masks(capsys, tmp_path):

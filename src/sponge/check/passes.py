@@ -16,6 +16,7 @@ from sponge.check.execute import Execution, execute
 from sponge.exceptions import InputError
 from sponge.geometry.dishes import Dish
 from sponge.model.base import ContactModel
+from sponge.model.measured import MeasuredWhereKnown
 from sponge.perception.camera import PointCloud
 from sponge.plan.cover import needed_points
 from sponge.plan.planner import PlanSettings, plan_coverage
@@ -61,8 +62,12 @@ class PassesRun:
 
 def replanner(cloud: PointCloud, model: ContactModel, settings: PlanSettings, sponge: SpongeSpec = SpongeSpec(),
               spec: PressSpec = PressSpec()):
-    """``replan(start, clean) -> Plan`` for ``wipe_in_passes``: the same planner, the clean points left out."""
-    return lambda start, clean: plan_coverage(cloud, model, settings, start, sponge, spec, clean=clean)
+    """``replan(start, clean, made) -> Plan`` for ``wipe_in_passes``: the same planner, the clean points left
+    out, and the presses ``made = (indices, yaws, maps)`` so far answered with what they really touched."""
+    def replan(start, clean, made):
+        return plan_coverage(cloud, MeasuredWhereKnown(model, *made), settings, start, sponge, spec, clean=clean)
+
+    return replan
 
 
 def wipe_in_passes(dish: Dish, cloud: PointCloud, indices, yaws, planned_path: float, replan, target: float | None,
@@ -72,8 +77,9 @@ def wipe_in_passes(dish: Dish, cloud: PointCloud, indices, yaws, planned_path: f
     more plans (``replan``) for what the physics says they missed.
 
     A further pass is planned only while the measured coverage is below ``target`` (None: until no
-    plan is left), from the last press, with the points touched so far counted clean; it stops early
-    once the planner has nothing left in reach to press, or after a pass that cleaned nothing new.
+    plan is left), from the last press, with the points touched so far counted clean and the presses
+    made so far known by what they touched (``replan(start, clean, made)``); it stops early
+    once the planner has nothing left in reach to press.
     """
     if not 1 <= passes <= MAX_PASSES:
         raise InputError(f"--passes must be 1..{MAX_PASSES} (1: execute the plan as it is), got {passes}")
@@ -86,7 +92,9 @@ def wipe_in_passes(dish: Dish, cloud: PointCloud, indices, yaws, planned_path: f
             if clean.sum() >= needed or not len(indices):
                 break
             last = cloud.points[indices[-1]]
-            plan = replan(last, clean)
+            made = (np.concatenate(pressed), np.concatenate([r.yaws for r in runs]),
+                    np.vstack([r.contact for r in runs]))
+            plan = replan(last, clean, made)
             if len(plan) == 0:
                 break
             indices, yaws = plan.indices, plan.yaws
@@ -96,11 +104,8 @@ def wipe_in_passes(dish: Dish, cloud: PointCloud, indices, yaws, planned_path: f
         runs.append(run)
         pressed.append(indices)
         pass_of += [k] * len(indices)
-        before = int(clean.sum())
         clean |= run.covered
         coverage_after.append(float(clean.mean()))
-        if k > 0 and clean.sum() == before:  # the model is wrong there: the same plan would come again
-            break
     return PassesRun(_joined(runs, leads), np.concatenate(pressed), np.array(pass_of, dtype=int), coverage_after,
                      planned_path)
 
