@@ -351,20 +351,20 @@ def cmd_replan(args) -> int:
 
 def cmd_execute(args) -> int:
     from sponge.check.execute import execute_record
-    from sponge.plan.plan_file import cloud_from_record, presses_from_record, read_plan
+    from sponge.plan.plan_file import cloud_from_record, read_plan
 
     record = read_plan(args.plan)
     slide = args.slide or bool(record["settings"].get("strokes"))  # a stroke plan counts on its slides
-    if args.passes > 1:
+    if args.passes > 1 or args.repair:
         from sponge.check.passes import wipe_record
         from sponge.sim.sponge_body import SpongeSpec
 
         model = resolve_model(record["model"]["path"], SpongeSpec.from_dict(record["sponge"]))
-        wiped = wipe_record(record, model, args.passes, slide=slide, retries=args.retries)
+        wiped = wipe_record(record, model, args.passes, slide=slide, retries=args.retries, repair=args.repair)
         result, summary, indices = wiped.execution, wiped.summary(), wiped.indices
     else:
         result = execute_record(record, slide=slide, retries=args.retries)
-        summary, indices = result.summary(), presses_from_record(record)[0]
+        summary, indices = result.summary(), result.indices
     summary["predicted_coverage"] = record["summary"]["predicted_coverage"]
     if args.png:
         from sponge.sim.sponge_body import SpongeSpec
@@ -385,7 +385,8 @@ def cmd_execute(args) -> int:
     print(f"{record['dish']['name']}: measured coverage {summary['coverage']:.2%} (predicted "
           f"{summary['predicted_coverage']:.2%}) with {summary['waypoints']} presses, {summary['failed_presses']} "
           f"failed ({summary['retried_presses']} tried again), path {summary['path_length_m']:.3f} m, "
-          f"{summary['wall_time_s']:.1f} s")
+          f"{summary['wall_time_s']:.1f} s" +
+          (f", {summary['repair_presses']} of the presses added on the way" if summary["repair_presses"] else ""))
     if "passes" in summary:
         print(f"  {summary['passes']} pass(es) of {', '.join(map(str, summary['waypoints_per_pass']))} presses, "
               f"coverage after each {', '.join(f'{c:.2%}' for c in summary['coverage_after_pass'])}; planned "
@@ -395,7 +396,7 @@ def cmd_execute(args) -> int:
         if w["retries"]:
             state += f" after {w['retries']} more (turned to {w['yaw_deg']:.0f} deg)"
         swept = f", {w['swept_points']:4d} swept on the way" if slide else ""
-        where = f" (pass {w['pass'] + 1})" if "pass" in w else ""
+        where = (f" (pass {w['pass'] + 1})" if "pass" in w else "") + (" (repair)" if w["repair"] else "")
         print(f"  {w['order'] + 1:3d}{where}: {w['contact_points']:4d} points pressed{swept}, {w['new_points']:4d} new  {state}"
               + (f" ({w['slide_failure']})" if w["slide_failure"] else ""))
     return 0
@@ -418,7 +419,8 @@ def cmd_benchmark(args) -> int:
                              planners=names(args.planners), models=names(args.models), target=_target(args.target),
                              centres=args.centres, seed=args.seed, paper_model=args.paper_model,
                              confidence=args.confidence, slide=args.slide, strokes=args.strokes,
-                             out_of_reach=args.out_of_reach, retries=args.retries, passes=args.passes)
+                             out_of_reach=args.out_of_reach, retries=args.retries, passes=args.passes,
+                             repair=args.repair)
     rows = run_benchmark(spec, args.out, log=(lambda text: None) if args.json else print)
     outputs = save_outputs(rows, args.out)
     if args.json:
@@ -576,6 +578,9 @@ def build_parser() -> argparse.ArgumentParser:
     x.add_argument("--passes", type=int, default=1, choices=range(1, 6), metavar="1..5",
                    help="wipe again what the physics says a pass missed, planned with the plan's model and "
                         "settings, up to this many passes in all (default 1: the plan as it is)")
+    x.add_argument("--repair", action="store_true",
+                   help="after every press, press at once where the presses so far really missed and no later "
+                        "press is meant to reach (with the plan's model)")
     x.add_argument("--json", action="store_true", help="print one JSON object")
     x.add_argument("--png", help="write a picture of the measured coverage here")
     x.set_defaults(func=cmd_execute)
@@ -600,6 +605,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="execution presses a failed waypoint again turned +45, then -45 degrees (default 0)")
     b.add_argument("--passes", type=int, default=1, choices=range(1, 6), metavar="1..5",
                    help="wipe again what a pass really missed, up to this many passes (default 1: open loop)")
+    b.add_argument("--repair", action="store_true",
+                   help="after every press, press at once where the presses so far really missed and no later "
+                        "press is meant to reach")
     b.add_argument("--quick", action="store_true", help="a small version (one plate placement) for tests")
     b.add_argument("--out", required=True, help="folder for results.json, table.md and the plot (resumes)")
     b.add_argument("--json", action="store_true", help="print one JSON object")

@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from sponge.check.passes import MAX_PASSES, replanner, wipe_in_passes
+from sponge.check.repair import repairer
 from sponge.exceptions import InputError
 from sponge.geometry.dishes import Dish, place_dish
 from sponge.geometry.mesh_io import resolve_dish
@@ -48,6 +49,8 @@ class BenchmarkSpec:
         retries: Failed presses pressed again turned (``execute(retries=...)``).
         passes: Wipe in up to this many passes, each planned for what the earlier ones really missed
             (``check/passes.py``); 1: the plan executed open loop, as in the paper.
+        repair: After every press, press at once where the plan's presses so far really missed and
+            no later press is meant to reach (``check/repair.py``).
     """
 
     dishes: tuple[str, ...] = ("bowl", "plate", "pan", "square")
@@ -68,6 +71,7 @@ class BenchmarkSpec:
     strokes: bool = False
     retries: int = 0
     passes: int = 1
+    repair: bool = False
 
     def __post_init__(self):
         for p in self.planners:
@@ -147,9 +151,10 @@ def run_benchmark(spec: BenchmarkSpec, out: str | Path, log=print) -> list[dict]
                                         strokes=spec.strokes and planner != "paper" and model_name != "oracle",
                                         out_of_reach=spec.out_of_reach)
                 plan = plan_coverage(cloud, model, settings)
-                wiped = wipe_in_passes(dish, cloud, plan.indices, plan.yaws, plan.path_length,
-                                       replanner(cloud, model, settings), spec.target, spec.passes,
-                                       slide=spec.slide or spec.strokes, retries=spec.retries)
+                wiped = wipe_in_passes(dish, cloud, plan.indices, plan.yaws, replanner(cloud, model, settings),
+                                       spec.target, spec.passes, slide=spec.slide or spec.strokes,
+                                       retries=spec.retries,
+                                       repair=repairer(cloud, model, settings) if spec.repair else None)
                 run = wiped.execution
                 row = dict(dish=base.name, placement=k, model=model_name, planner=planner, waypoints=len(run.contact),
                            lower_bound=plan.lower_bound, predicted_coverage=round(plan.coverage, 5),
@@ -159,7 +164,8 @@ def run_benchmark(spec: BenchmarkSpec, out: str | Path, log=print) -> list[dict]
                            execute_time_s=round(run.wall_time, 2),
                            target_used="max" if plan.target_used is None else round(plan.target_used, 5),
                            passes=wiped.passes, first_pass_coverage=round(wiped.coverage_after[0], 5),
-                           first_pass_waypoints=len(plan))
+                           first_pass_waypoints=int((wiped.pass_of == 0).sum()),
+                           repair_presses=int(run.repaired.sum()))
                 rows.append(row)
                 write_json(results_path, {"spec": spec.key(), "rows": rows,
                                           "updated": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())})

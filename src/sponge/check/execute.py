@@ -38,6 +38,8 @@ class Execution:
         slide_failures: (W,) str why the slide to each waypoint stopped early ("" when it did not).
         retries: (W,) int presses tried again with the sponge turned (``execute(retries=...)``).
         yaws: (W,) float yaw (radians) of the press that counted (the plan's, or a retry's).
+        indices: (W,) int cloud indices of the presses, in the order pressed.
+        repaired: (W,) bool presses added while executing (``execute(repair=...)``), not in the plan.
     """
 
     contact: np.ndarray
@@ -49,6 +51,8 @@ class Execution:
     slide_failures: list[str]
     retries: np.ndarray
     yaws: np.ndarray
+    indices: np.ndarray
+    repaired: np.ndarray
 
     @property
     def covered(self) -> np.ndarray:
@@ -67,11 +71,12 @@ class Execution:
                                  "contact_points": int(contact.sum()), "swept_points": int(swept.sum()),
                                  "slide_failure": self.slide_failures[k], "retries": int(self.retries[k]),
                                  "yaw_deg": round(float(np.degrees(self.yaws[k])), 3),
+                                 "point": int(self.indices[k]), "repair": bool(self.repaired[k]),
                                  "new_points": int((touched & ~seen).sum())})
             seen |= touched
         return {"coverage": round(self.coverage, 6), "waypoints": int(len(self.contact)),
                 "failed_presses": int((~self.converged).sum()), "path_length_m": round(self.path_length, 5),
-                "retried_presses": int((self.retries > 0).sum()),
+                "retried_presses": int((self.retries > 0).sum()), "repair_presses": int(self.repaired.sum()),
                 "press_coverage": round(float(self.contact.any(axis=0).mean()), 6) if len(self.contact) else 0.0,
                 "wall_time_s": round(self.wall_time, 2), "per_waypoint": per_waypoint}
 
@@ -99,7 +104,7 @@ RETRY_TURNS_DEG = (45.0, -45.0)
 
 def execute(dish: Dish, cloud: PointCloud, indices, yaws, sponge: SpongeSpec = SpongeSpec(),
             spec: PressSpec = PressSpec(), rule: LabelRule = LabelRule(), sim: SimSpec = SimSpec(),
-            slide: bool = False, speed: float = 0.05, retries: int = 0) -> Execution:
+            slide: bool = False, speed: float = 0.05, retries: int = 0, repair=None) -> Execution:
     """Press at every (index, yaw) in order and label each press's contact on ``cloud``.
 
     With ``slide`` the sponge stays pressed between waypoints and slides over the surface at
@@ -107,44 +112,59 @@ def execute(dish: Dish, cloud: PointCloud, indices, yaws, sponge: SpongeSpec = S
     counts toward coverage. With ``retries`` a press that fails (its force does not settle, it is
     blocked, ...: what a robot's force control notices) is lifted and pressed again at the same point
     turned by ``RETRY_TURNS_DEG``, at most ``retries`` times; the first that converges counts.
+    ``repair(made, clean, remaining) -> [(index, yaw), ...]`` is asked after every press (``made``:
+    the presses so far as (indices, yaws, contact maps), ``clean``: (N,) bool touched so far,
+    ``remaining``: the (index, yaw) pairs still to press) for presses to make next
+    (``check/repair.py``).
     """
     if not 0 <= retries <= len(RETRY_TURNS_DEG):
         raise InputError(f"--retries must be 0..{len(RETRY_TURNS_DEG)} (turns of "
                          f"{', '.join(f'{t:+g}' for t in RETRY_TURNS_DEG)} degrees), got {retries}")
     began = time.perf_counter()
     scene = PressScene(dish, sponge, sim)
-    count = len(indices)
-    contact = np.zeros((count, len(cloud)), dtype=bool)
-    swept = np.zeros((count, len(cloud)), dtype=bool)
-    converged = np.zeros(count, dtype=bool)
-    tries = np.zeros(count, dtype=int)
-    used_yaws = np.zeros(count)
-    failures, slide_failures = [], []
+    queue = [(int(i), float(y), False) for i, y in zip(indices, yaws)]
+    contact, swept, converged, tries, used_yaws, failures, slide_failures = [], [], [], [], [], [], []
+    clean = np.zeros(len(cloud), dtype=bool)
     length = 0.0
     previous: PressResult | None = None
     graph = SurfaceGraph(cloud) if slide else None
-    for k, (index, yaw) in enumerate(zip(indices, yaws)):
+    k = 0
+    while k < len(queue):
+        index, yaw, _ = queue[k]
         if slide and previous is not None and previous.converged:
-            moved = slide_to(scene, cloud, previous.index, previous.yaw, int(index), float(yaw), spec, rule, speed,
-                              graph=graph)
-            result, swept[k] = moved.arrival, moved.swept
+            moved = slide_to(scene, cloud, previous.index, previous.yaw, index, yaw, spec, rule, speed, graph=graph)
+            result, on_the_way = moved.arrival, moved.swept
             slide_failures.append(moved.failure)
             length += moved.length
         else:
-            result = press(scene, cloud, int(index), float(yaw), spec, rule)
+            result, on_the_way = press(scene, cloud, index, yaw, spec, rule), np.zeros(len(cloud), dtype=bool)
             slide_failures.append("")
             if k > 0:
-                length += float(np.linalg.norm(cloud.points[index] - cloud.points[indices[k - 1]]))
+                length += float(np.linalg.norm(cloud.points[index] - cloud.points[queue[k - 1][0]]))
+        tried = 0
         for turn in RETRY_TURNS_DEG[:retries]:
             if result.converged:
                 break
-            result = press(scene, cloud, int(index), float(yaw) + np.radians(turn), spec, rule)
-            tries[k] += 1
-        contact[k], converged[k], used_yaws[k] = result.contact, result.converged, result.yaw
+            result = press(scene, cloud, index, yaw + np.radians(turn), spec, rule)
+            tried += 1
+        contact.append(result.contact)
+        swept.append(on_the_way)
+        converged.append(result.converged)
+        tries.append(tried)
+        used_yaws.append(result.yaw)
         failures.append(result.failure)
+        clean |= result.contact | on_the_way
         previous = result
-    return Execution(contact, converged, failures, length, time.perf_counter() - began, swept, slide_failures,
-                     tries, used_yaws)
+        k += 1
+        if repair is not None:
+            made = (np.array([q[0] for q in queue[:k]]), np.array(used_yaws), np.array(contact))
+            queue[k:k] = [(int(i), float(y), True) for i, y in repair(made, clean, [q[:2] for q in queue[k:]])]
+    count = len(queue)
+    shape = (count, len(cloud))
+    return Execution(np.array(contact, dtype=bool).reshape(shape), np.array(converged, dtype=bool), failures, length,
+                     time.perf_counter() - began, np.array(swept, dtype=bool).reshape(shape), slide_failures,
+                     np.array(tries, dtype=int), np.array(used_yaws, dtype=float),
+                     np.array([q[0] for q in queue], dtype=int), np.array([q[2] for q in queue], dtype=bool))
 
 
 def execute_record(record: dict, slide: bool = False, retries: int = 0) -> Execution:

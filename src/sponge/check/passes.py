@@ -13,6 +13,7 @@ import dataclasses
 import numpy as np
 
 from sponge.check.execute import Execution, execute
+from sponge.check.repair import repairer
 from sponge.exceptions import InputError
 from sponge.geometry.dishes import Dish
 from sponge.model.base import ContactModel
@@ -37,7 +38,8 @@ class PassesRun:
         indices: (W,) cloud indices of the presses, in the order pressed.
         pass_of: (W,) int pass (0 = the first plan) of each press.
         coverage_after: Measured coverage after each pass.
-        planned_path: The plans' paths joined end to start (m).
+        planned_path: The path through the presses in the order pressed, from the plan's start: the
+            plans' paths joined end to start, with any presses added on the way (m).
     """
 
     execution: Execution
@@ -70,48 +72,49 @@ def replanner(cloud: PointCloud, model: ContactModel, settings: PlanSettings, sp
     return replan
 
 
-def wipe_in_passes(dish: Dish, cloud: PointCloud, indices, yaws, planned_path: float, replan, target: float | None,
-                   passes: int = 2, slide: bool = False, retries: int = 0, sponge: SpongeSpec = SpongeSpec(),
-                   spec: PressSpec = PressSpec()) -> PassesRun:
-    """Execute the presses ``indices, yaws`` (a plan of path ``planned_path``), then up to ``passes - 1``
-    more plans (``replan``) for what the physics says they missed.
+def wipe_in_passes(dish: Dish, cloud: PointCloud, indices, yaws, replan, target: float | None, passes: int = 2,
+                   slide: bool = False, retries: int = 0, sponge: SpongeSpec = SpongeSpec(),
+                   spec: PressSpec = PressSpec(), start=None, repair=None) -> PassesRun:
+    """Execute the presses ``indices, yaws`` (a plan from ``start``), then up to ``passes - 1`` more plans
+    (``replan``) for what the physics says they missed.
 
     A further pass is planned only while the measured coverage is below ``target`` (None: until no
     plan is left), from the last press, with the points touched so far counted clean and the presses
-    made so far known by what they touched (``replan(start, clean, made)``); it stops early
-    once the planner has nothing left in reach to press.
+    made so far known by what they touched (``replan(start, clean, made)``); it stops early once the
+    planner has nothing left in reach to press. ``repair(indices, yaws, made) -> hook`` gives each
+    pass's execution a ``repair`` hook (``check/repair.py``).
     """
     if not 1 <= passes <= MAX_PASSES:
         raise InputError(f"--passes must be 1..{MAX_PASSES} (1: execute the plan as it is), got {passes}")
     needed = len(cloud) if target is None else needed_points(target, len(cloud))
     indices, yaws = np.asarray(indices, dtype=int), np.asarray(yaws, dtype=float)
-    runs, pressed, pass_of, coverage_after, leads = [], [], [], [], 0.0
+    runs, pass_of, coverage_after, leads = [], [], [], 0.0
     clean = np.zeros(len(cloud), dtype=bool)
     for k in range(passes):
+        made = _made(runs) if runs else None
         if k > 0:
-            if clean.sum() >= needed or not len(indices):
+            if clean.sum() >= needed or not len(runs[-1].indices):
                 break
-            last = cloud.points[indices[-1]]
-            made = (np.concatenate(pressed), np.concatenate([r.yaws for r in runs]),
-                    np.vstack([r.contact for r in runs]))
+            last = cloud.points[runs[-1].indices[-1]]
             plan = replan(last, clean, made)
             if len(plan) == 0:
                 break
             indices, yaws = plan.indices, plan.yaws
-            planned_path += plan.path_length  # from ``last`` on
             leads += float(np.linalg.norm(cloud.points[indices[0]] - last))
-        run = execute(dish, cloud, indices, yaws, sponge, spec, slide=slide, retries=retries)
+        hook = None if repair is None else repair(indices, yaws, made)
+        run = execute(dish, cloud, indices, yaws, sponge, spec, slide=slide, retries=retries, repair=hook)
         runs.append(run)
-        pressed.append(indices)
-        pass_of += [k] * len(indices)
+        pass_of += [k] * len(run.indices)
         clean |= run.covered
         coverage_after.append(float(clean.mean()))
-    return PassesRun(_joined(runs, leads), np.concatenate(pressed), np.array(pass_of, dtype=int), coverage_after,
-                     planned_path)
+    pressed = np.concatenate([r.indices for r in runs])
+    return PassesRun(_joined(runs, leads), pressed, np.array(pass_of, dtype=int), coverage_after,
+                     path_length(cloud.points, pressed, start))
 
 
-def wipe_record(record: dict, model: ContactModel, passes: int, slide: bool = False, retries: int = 0) -> PassesRun:
-    """``wipe_in_passes`` for a loaded plan file, replanned with its own settings and ``model``."""
+def wipe_record(record: dict, model: ContactModel, passes: int, slide: bool = False, retries: int = 0,
+                repair: bool = False) -> PassesRun:
+    """``wipe_in_passes`` for a loaded plan file, replanned (and repaired) with its own settings and ``model``."""
     from sponge.check.execute import dish_for_plan, with_start_lead
     from sponge.plan.plan_file import cloud_from_record, presses_from_record, settings_from_record
 
@@ -121,10 +124,16 @@ def wipe_record(record: dict, model: ContactModel, passes: int, slide: bool = Fa
     settings = settings_from_record(record)
     sponge, spec = SpongeSpec.from_dict(record["sponge"]), PressSpec(**record["press"])
     start = record.get("start")
-    run = wipe_in_passes(dish, cloud, indices, yaws, path_length(cloud.points, indices, start),
-                         replanner(cloud, model, settings, sponge, spec), settings.target, passes, slide, retries,
-                         sponge, spec)
+    run = wipe_in_passes(dish, cloud, indices, yaws, replanner(cloud, model, settings, sponge, spec),
+                         settings.target, passes, slide, retries, sponge, spec, start,
+                         repairer(cloud, model, settings, sponge, spec) if repair else None)
     return dataclasses.replace(run, execution=with_start_lead(run.execution, cloud, indices, start))
+
+
+def _made(runs: list[Execution]):
+    """The presses of ``runs`` as (indices, yaws, contact maps)."""
+    return (np.concatenate([r.indices for r in runs]), np.concatenate([r.yaws for r in runs]),
+            np.vstack([r.contact for r in runs]))
 
 
 def _joined(runs: list[Execution], leads: float) -> Execution:
@@ -136,4 +145,4 @@ def _joined(runs: list[Execution], leads: float) -> Execution:
                      path_length=sum(r.path_length for r in runs) + leads,
                      wall_time=sum(r.wall_time for r in runs), swept=np.vstack([r.swept for r in runs]),
                      slide_failures=[f for r in runs for f in r.slide_failures], retries=cat("retries"),
-                     yaws=cat("yaws"))
+                     yaws=cat("yaws"), indices=cat("indices"), repaired=cat("repaired"))

@@ -25,18 +25,19 @@ class MeasuredWhereKnown(ContactModel):
         self.name = model.name
         self.threshold = model.threshold
         maps = np.asarray(maps, dtype=bool)
-        self._known = {_key(i, y): m for i, y, m in zip(np.asarray(indices), np.asarray(yaws, dtype=float), maps)}
+        self._known = {press_key(i, y): m for i, y, m in zip(np.asarray(indices), np.asarray(yaws, dtype=float), maps)}
 
     def predict(self, cloud: PointCloud, indices: np.ndarray, yaws: np.ndarray) -> np.ndarray:
         probs = np.array(self.model.predict(cloud, indices, yaws), dtype=float)
         for row, (i, yaw) in enumerate(zip(indices, yaws)):
-            known = self._known.get(_key(i, yaw))
+            known = self._known.get(press_key(i, yaw))
             if known is not None:
                 probs[row] = known
         return probs
 
 
-def _key(index, yaw) -> tuple[int, float]:
+def press_key(index, yaw) -> tuple[int, float]:
+    """A hashable name for the press at cloud point ``index`` turned by ``yaw`` (radians)."""
     # The sponge is symmetric under a half turn, and yaws go through JSON and degree conversions:
     # equal to the microradian modulo pi is the same press.
     return int(index), round(float((yaw + np.pi / 2) % np.pi - np.pi / 2), 6)

@@ -42,6 +42,15 @@ def farthest_points(points: np.ndarray, count: int, seed: int = 0) -> np.ndarray
     return chosen
 
 
+def spread_out(points: np.ndarray, indices, spacing: float) -> np.ndarray:
+    """A subset of ``indices``, in order, such that every one of them lies within ``spacing`` of a kept one."""
+    kept, left = [], np.asarray(indices, dtype=int)
+    while len(left):
+        kept.append(left[0])
+        left = left[np.linalg.norm(points[left] - points[left[0]], axis=1) > spacing]
+    return np.array(kept, dtype=int)
+
+
 def fits(cloud: PointCloud, index: int, yaw: float, sponge: SpongeSpec = SpongeSpec(),
          spec: PressSpec = PressSpec()) -> bool:
     """Whether the sponge can be laid down near the point: the physics' free-start test, on the cloud.

@@ -11,7 +11,7 @@ import numpy as np
 from sponge.exceptions import InputError
 from sponge.model.base import ContactModel
 from sponge.perception.camera import PointCloud
-from sponge.plan.candidates import DEFAULT_YAWS_DEG, Candidates, candidates_at, fits, make_candidates
+from sponge.plan.candidates import DEFAULT_YAWS_DEG, Candidates, candidates_at, fits, make_candidates, spread_out
 from sponge.plan.cover import (OUT_OF_REACH, Cover, check_reachable, cover_program, covered_by, greedy_cover,
                                ilp_cover, lp_lower_bound, needed_points, random_covers, reaches)
 from sponge.plan.shorten import shorten_tour
@@ -257,11 +257,7 @@ def _fill_gaps(cloud, probabilities, candidates: Candidates, probs, strengths, n
     if len(gaps) == 0:
         return candidates, probs
     # One new centre per cluster of gaps: the first gap point left, then those over 1 cm from it, ...
-    centres, left = [], gaps.copy()
-    while len(left):
-        centres.append(left[0])
-        left = left[np.linalg.norm(cloud.points[left] - cloud.points[left[0]], axis=1) > 0.01]
-    extra = candidates_at(cloud, centres, settings.yaws_deg, sponge, spec)
+    extra = candidates_at(cloud, spread_out(cloud.points, gaps, 0.01), settings.yaws_deg, sponge, spec)
     if len(extra) == 0:
         return candidates, probs
     return candidates.extended(extra.indices, extra.yaws), np.vstack(
