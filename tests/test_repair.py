@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from sponge.check.execute import execute
-from sponge.check.repair import Repairer
+from sponge.check.repair import Repairer, _cheapest_insertions
 from sponge.geometry.dishes import make_dish
 from sponge.model.base import ContactModel
 from sponge.model.measured import press_key
@@ -36,7 +36,7 @@ def test_a_press_that_touched_nothing_is_made_good_next_to_it_and_not_forever(pl
     assert repair(made, plan.maps[k].copy(), remaining) == []
     presses = repair(made, np.zeros(len(plate_cloud), bool), remaining)
     assert 1 <= len(presses) <= repair.per_press
-    for index, yaw in presses:
+    for _, index, yaw in presses:
         assert orphans[index]  # centred on a point the failed press left
         predicted = model.predict_maps(plate_cloud, [index], [yaw])[0]
         assert (predicted & orphans).sum() >= repair.min_points
@@ -45,13 +45,20 @@ def test_a_press_that_touched_nothing_is_made_good_next_to_it_and_not_forever(pl
     while presses:
         rounds += 1
         made = tuple(np.concatenate([a, b]) for a, b in
-                     zip(made, (np.array([p[0] for p in presses]), np.array([p[1] for p in presses]),
+                     zip(made, (np.array([p[1] for p in presses]), np.array([p[2] for p in presses]),
                                 np.zeros((len(presses), len(plate_cloud)), bool))))
         presses = repair(made, np.zeros(len(plate_cloud), bool), remaining)
         # A press known to have touched nothing is not offered again.
-        assert not {press_key(*p) for p in presses} & {press_key(i, y) for i, y in zip(*made[:2])}
+        assert not {press_key(p[1], p[2]) for p in presses} & {press_key(i, y) for i, y in zip(*made[:2])}
         assert rounds < 20
     assert repair.added <= repair.attempts * orphans.sum()
+
+
+def test_added_presses_go_where_they_lengthen_the_way_least():
+    points = np.array([[x, 0.0, 0.0] for x in (0.0, 0.1, 0.2, 0.3, 0.4, 0.05)])
+    # From point 0 through 2 and 3: point 1 fits between 0 and 2, point 4 after 3, point 5 before 1.
+    assert _cheapest_insertions(points, 0, [2, 3], [(1, 0.5), (4, 0.0), (5, 0.1)]) == [
+        (0, 5, 0.1), (0, 1, 0.5), (2, 4, 0.0)]
 
 
 class _Optimist(ContactModel):

@@ -112,10 +112,10 @@ def execute(dish: Dish, cloud: PointCloud, indices, yaws, sponge: SpongeSpec = S
     counts toward coverage. With ``retries`` a press that fails (its force does not settle, it is
     blocked, ...: what a robot's force control notices) is lifted and pressed again at the same point
     turned by ``RETRY_TURNS_DEG``, at most ``retries`` times; the first that converges counts.
-    ``repair(made, clean, remaining) -> [(index, yaw), ...]`` is asked after every press (``made``:
-    the presses so far as (indices, yaws, contact maps), ``clean``: (N,) bool touched so far,
-    ``remaining``: the (index, yaw) pairs still to press) for presses to make next
-    (``check/repair.py``).
+    ``repair(made, clean, remaining) -> [(position, index, yaw), ...]`` is asked after every press
+    (``made``: the presses so far as (indices, yaws, contact maps), ``clean``: (N,) bool touched so
+    far, ``remaining``: the (index, yaw) pairs still to press) for presses to add, each before
+    ``remaining[position]`` (``len(remaining)``: at the end; ``check/repair.py``).
     """
     if not 0 <= retries <= len(RETRY_TURNS_DEG):
         raise InputError(f"--retries must be 0..{len(RETRY_TURNS_DEG)} (turns of "
@@ -158,7 +158,9 @@ def execute(dish: Dish, cloud: PointCloud, indices, yaws, sponge: SpongeSpec = S
         k += 1
         if repair is not None:
             made = (np.array([q[0] for q in queue[:k]]), np.array(used_yaws), np.array(contact))
-            queue[k:k] = [(int(i), float(y), True) for i, y in repair(made, clean, [q[:2] for q in queue[k:]])]
+            added = sorted(repair(made, clean, [q[:2] for q in queue[k:]]), key=lambda a: a[0])
+            for shift, (position, i, y) in enumerate(added):
+                queue.insert(k + position + shift, (int(i), float(y), True))
     count = len(queue)
     shape = (count, len(cloud))
     return Execution(np.array(contact, dtype=bool).reshape(shape), np.array(converged, dtype=bool), failures, length,

@@ -71,13 +71,30 @@ class Repairer:
             self._aimed[maps[best] & left] += 1
             left &= ~maps[best]
         self._aimed[left & missed] = self.attempts  # no press is predicted to reach them
-        here = self.cloud.points[made[0][-1]]
-        chosen.sort(key=lambda c: float(np.linalg.norm(self.cloud.points[candidates.indices[c]] - here)))
         presses = [(int(candidates.indices[c]), float(candidates.yaws[c])) for c in chosen]
         for c, (index, yaw) in zip(chosen, presses):
             self._predicted[press_key(index, yaw)] = maps[c]
         self.added += len(presses)
-        return presses
+        return _cheapest_insertions(self.cloud.points, made[0][-1], [i for i, _ in remaining], presses)
+
+
+def _cheapest_insertions(points: np.ndarray, here: int, remaining: list[int], presses) -> list[tuple]:
+    """Where on the way from ``here`` through ``remaining`` each press adds the least path, as
+    ``execute``'s (position in ``remaining``, index, yaw), one press after the other."""
+    way = [(here, None)] + [(i, None) for i in remaining]  # (cloud index, press added or None)
+    for press in presses:
+        at = points[press[0]]
+        ends = points[[w[0] for w in way]]
+        detour = np.linalg.norm(ends - at, axis=1)
+        costs = np.append(detour[:-1] + detour[1:] - np.linalg.norm(np.diff(ends, axis=0), axis=1), detour[-1])
+        way.insert(int(np.argmin(costs)) + 1, (press[0], press))
+    insertions, passed = [], 0
+    for _, press in way[1:]:
+        if press is None:
+            passed += 1
+        else:
+            insertions.append((passed, *press))
+    return insertions
 
 
 def repairer(cloud: PointCloud, model: ContactModel, settings, sponge: SpongeSpec = SpongeSpec(),
