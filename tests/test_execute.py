@@ -80,6 +80,25 @@ def test_execute_in_passes_wipes_what_the_first_pass_missed(capsys, tmp_path):
     assert all(a < 0.9 for a in after[:-1])
 
 
+def test_execute_with_repair_keeps_the_plan_and_marks_what_it_added(capsys, tmp_path):
+    out = tmp_path / "plan"
+    assert main(["plan", "--dish", "bowl", "--points", "1024", "--centres", "32", "--target", "0.9",
+                 "--out", str(out)]) == 0
+    record = json.loads((out / "plan.json").read_text())
+    record["waypoints"] = record["waypoints"][:3]
+    (out / "short.json").write_text(json.dumps(record))
+    capsys.readouterr()
+    assert main(["execute", "--plan", str(out / "short.json"), "--repair", "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    waypoints = summary["per_waypoint"]
+    assert summary["waypoints"] == 3 + summary["repair_presses"] == len(waypoints)
+    assert [w["cloud_index"] for w in waypoints if not w["repair"]] == [w["cloud_index"] for w in record["waypoints"]]
+    expected = {i for w in record["waypoints"] for i in w["predicted_points"]}
+    # A repair press is centred on a point the plan expected one of its presses to clean.
+    assert all(w["cloud_index"] in expected for w in waypoints if w["repair"])
+    assert summary["coverage"] >= summary["press_coverage"]
+
+
 def test_execute_refuses_what_it_cannot_run(capsys, tmp_path):
     cloud = capture(make_dish("plate"), 1024)
     np.save(tmp_path / "scan.npy", np.c_[cloud.points, cloud.normals])

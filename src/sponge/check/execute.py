@@ -71,7 +71,7 @@ class Execution:
                                  "contact_points": int(contact.sum()), "swept_points": int(swept.sum()),
                                  "slide_failure": self.slide_failures[k], "retries": int(self.retries[k]),
                                  "yaw_deg": round(float(np.degrees(self.yaws[k])), 3),
-                                 "point": int(self.indices[k]), "repair": bool(self.repaired[k]),
+                                 "cloud_index": int(self.indices[k]), "repair": bool(self.repaired[k]),
                                  "new_points": int((touched & ~seen).sum())})
             seen |= touched
         return {"coverage": round(self.coverage, 6), "waypoints": int(len(self.contact)),
