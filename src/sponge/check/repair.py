@@ -26,7 +26,7 @@ class Repairer:
     Args:
         cloud, model: The cloud and the model the plan was made with.
         indices, yaws: The plan's presses; their predicted maps say what the plan expects to clean.
-        min_points: Misses fewer than this (in all, or left for one more press) are not worth a press.
+        min_points: A press is added only where it is predicted to clean at least this many misses.
         per_press: At most this many presses added after any one press.
         attempts: A missed point is aimed at by at most this many added presses.
         made_before: Presses of earlier passes (indices, yaws, maps), known by what they touched.
@@ -45,7 +45,7 @@ class Repairer:
         self._aimed = np.zeros(len(cloud), dtype=int)
         self.added = 0
 
-    def __call__(self, made, clean: np.ndarray, remaining) -> list[tuple[int, float]]:
+    def __call__(self, made, clean: np.ndarray, remaining) -> list[tuple[int, int, float]]:
         still = np.zeros(len(self.cloud), dtype=bool)
         for index, yaw in remaining:
             predicted = self._predicted.get(press_key(index, yaw))
@@ -70,7 +70,7 @@ class Repairer:
             chosen.append(best)
             self._aimed[maps[best] & left] += 1
             left &= ~maps[best]
-        self._aimed[left & missed] = self.attempts  # no press is predicted to reach them
+        self._aimed[left & ~maps.any(axis=0)] = self.attempts  # no press is predicted to reach them
         presses = [(int(candidates.indices[c]), float(candidates.yaws[c])) for c in chosen]
         for c, (index, yaw) in zip(chosen, presses):
             self._predicted[press_key(index, yaw)] = maps[c]
