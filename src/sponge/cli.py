@@ -375,10 +375,12 @@ def cmd_execute(args) -> int:
                  f"{summary['coverage']:.1%} (predicted {summary['predicted_coverage']:.1%}), "
                  f"{summary['failed_presses']} failed" +
                  (f", {summary['retried_presses']} pressed again turned" if summary["retried_presses"] else "") +
-                 (f", in {summary['passes']} passes" if summary.get("passes", 1) > 1 else ""))
+                 (f", in {summary['passes']} passes" if summary.get("passes", 1) > 1 else "") +
+                 (f", {summary['repair_presses']} added" if summary["repair_presses"] else ""))
         # The footprints as pressed: a retried press at the yaw that counted.
         save_plan_png(args.png, cloud, indices, result.yaws, (result.contact | result.swept).sum(axis=0),
-                      SpongeSpec.from_dict(record["sponge"]).size, title, record.get("start"), counted="measured")
+                      SpongeSpec.from_dict(record["sponge"]).size, title, record.get("start"), counted="measured",
+                      added=result.repaired)
     if args.json:
         print(json.dumps(summary))
         return 0
@@ -387,7 +389,7 @@ def cmd_execute(args) -> int:
           f"failed ({summary['retried_presses']} tried again), path {summary['path_length_m']:.3f} m, "
           f"{summary['wall_time_s']:.1f} s" +
           (f", {summary['repair_presses']} of the presses added on the way" if summary["repair_presses"] else ""))
-    if "passes" in summary:
+    if summary.get("passes", 1) > 1:
         print(f"  {summary['passes']} pass(es) of {', '.join(map(str, summary['waypoints_per_pass']))} presses, "
               f"coverage after each {', '.join(f'{c:.2%}' for c in summary['coverage_after_pass'])}; planned "
               f"path {summary['planned_path_length_m']:.3f} m")
@@ -396,7 +398,7 @@ def cmd_execute(args) -> int:
         if w["retries"]:
             state += f" after {w['retries']} more (turned to {w['yaw_deg']:.0f} deg)"
         swept = f", {w['swept_points']:4d} swept on the way" if slide else ""
-        where = (f" (pass {w['pass'] + 1})" if "pass" in w else "") + (" (repair)" if w["repair"] else "")
+        where = (f" (pass {w['pass'] + 1})" if summary.get("passes", 1) > 1 else "") + (" (repair)" if w["repair"] else "")
         print(f"  {w['order'] + 1:3d}{where}: {w['contact_points']:4d} points pressed{swept}, {w['new_points']:4d} new  {state}"
               + (f" ({w['slide_failure']})" if w["slide_failure"] else ""))
     return 0

@@ -20,8 +20,11 @@ def _footprint(point, normal, yaw, size) -> np.ndarray:
 
 
 def save_plan_png(path: str | Path, cloud: PointCloud, indices, yaws, counts, sponge_size, title: str = "",
-                  start=None, counted: str = "predicted") -> None:
-    """Top view and perspective view of the plan (written to a temporary file, then renamed)."""
+                  start=None, counted: str = "predicted", added=None) -> None:
+    """Top view and perspective view of the plan (written to a temporary file, then renamed).
+
+    ``added``: (W,) bool presses added while executing (``execute --repair``), marked apart.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
@@ -47,8 +50,12 @@ def save_plan_png(path: str | Path, cloud: PointCloud, indices, yaws, counts, sp
         rect = _footprint(cloud.points[index], cloud.normals[index], yaw, sponge_size) * 100
         top.plot(rect[:, 0], rect[:, 1], color="#999999", lw=0.6, alpha=0.6)
     top.plot(path_xyz[:, 0], path_xyz[:, 1], "-", color="#ff7f0e", lw=1.6, label="tour")
-    top.scatter(path_xyz[-len(indices):, 0], path_xyz[-len(indices):, 1], s=30, c="#ff7f0e", edgecolors="black",
-                zorder=3)
+    added = np.zeros(len(indices), bool) if added is None else np.asarray(added, bool)
+    presses = path_xyz[len(path_xyz) - len(indices):]
+    top.scatter(presses[~added, 0], presses[~added, 1], s=30, c="#ff7f0e", edgecolors="black", zorder=3)
+    if added.any():
+        top.scatter(presses[added, 0], presses[added, 1], s=40, c="#9467bd", marker="s", edgecolors="black",
+                    zorder=4, label=f"added where a press missed ({int(added.sum())})")
     for k, xyz in enumerate(pts[np.asarray(indices, dtype=int)]):
         top.annotate(str(k + 1), xyz[:2], fontsize=7, xytext=(3, 3), textcoords="offset points")
     top.set_aspect("equal")
