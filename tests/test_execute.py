@@ -137,10 +137,11 @@ def test_aggregate_means_and_placements_are_seeded():
                  waypoints=w, path_length_m=1.0, plan_time_s=1.0, failed_presses=0)
             for k, (c, w) in enumerate([(0.9, 10), (1.0, 20)])]
     rows[1].update(failed_presses=1, retried_presses=3)  # rows[0] is from before retries: none counted
-    rows[1].update(passes=2, first_pass_coverage=0.96)  # rows[0] from before passes: one pass
+    rows[1].update(passes=2, first_pass_coverage=0.96, repair_presses=3)  # rows[0] from before passes: one pass
     table = {(e["dish"], e["planner"]): e for e in aggregate(rows)}
     assert table[("a", "ilp")]["wiped_again"] == 1 and table[("a", "ilp")]["first_pass_coverage"] == pytest.approx(0.93)
     assert "1 run(s) wiped in more than one pass; after the first 93.00%" in markdown_table(aggregate(rows))
+    assert "1.5 of the waypoints added on the way" in markdown_table(aggregate(rows))
     assert table[("a", "ilp")]["coverage"] == pytest.approx(0.95)
     assert table[("a", "ilp")]["failed_presses"] == 1 and table[("a", "ilp")]["retried_presses"] == 3
     assert "| 1 (3) |" in markdown_table(aggregate(rows))

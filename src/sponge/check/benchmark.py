@@ -201,6 +201,7 @@ def aggregate(rows: list[dict]) -> list[dict]:
             retried_presses=sum(m.get("retried_presses", 0) for m in members),  # rows from before retries: 0
             reachable_only=sum(m["target_used"] == "max" for m in members),
             wiped_again=sum(m.get("passes", 1) > 1 for m in members),  # rows from before passes: one pass
+            repair_presses=statistics.mean(m.get("repair_presses", 0) for m in members),  # before --repair: 0
             first_pass_coverage=statistics.mean(m.get("first_pass_coverage", m["coverage"]) for m in members)))
     return table
 
@@ -215,6 +216,8 @@ def markdown_table(table: list[dict]) -> str:
         if e["wiped_again"]:
             notes.append(f"{e['wiped_again']} run(s) wiped in more than one pass; after the first "
                          f"{e['first_pass_coverage'] * 100:.2f}%")
+        if e["repair_presses"]:
+            notes.append(f"{e['repair_presses']:.1f} of the waypoints added on the way (--repair)")
         note = "; ".join(notes)
         lines.append(
             f"| {e['dish']} | {e['model']} | {e['planner']} | {e['runs']} | {e['coverage'] * 100:.2f} "
