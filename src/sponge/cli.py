@@ -361,10 +361,10 @@ def cmd_execute(args) -> int:
 
         model = resolve_model(record["model"]["path"], SpongeSpec.from_dict(record["sponge"]))
         wiped = wipe_record(record, model, args.passes, slide=slide, retries=args.retries, repair=args.repair)
-        result, summary, indices = wiped.execution, wiped.summary(), wiped.indices
+        result, summary = wiped.execution, wiped.summary()
     else:
         result = execute_record(record, slide=slide, retries=args.retries)
-        summary, indices = result.summary(), result.indices
+        summary = result.summary()
     summary["predicted_coverage"] = record["summary"]["predicted_coverage"]
     if args.png:
         from sponge.sim.sponge_body import SpongeSpec
@@ -378,7 +378,7 @@ def cmd_execute(args) -> int:
                  (f", in {summary['passes']} passes" if summary.get("passes", 1) > 1 else "") +
                  (f", {summary['repair_presses']} added" if summary["repair_presses"] else ""))
         # The footprints as pressed: a retried press at the yaw that counted.
-        save_plan_png(args.png, cloud, indices, result.yaws, (result.contact | result.swept).sum(axis=0),
+        save_plan_png(args.png, cloud, result.indices, result.yaws, (result.contact | result.swept).sum(axis=0),
                       SpongeSpec.from_dict(record["sponge"]).size, title, record.get("start"), counted="measured",
                       added=result.repaired)
     if args.json:

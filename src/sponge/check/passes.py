@@ -35,7 +35,6 @@ class PassesRun:
     Attributes:
         execution: Every pass's presses, in the order pressed (its ``path_length`` includes the way
             from each pass's last press to the next pass's first).
-        indices: (W,) cloud indices of the presses, in the order pressed.
         pass_of: (W,) int pass (0 = the first plan) of each press.
         coverage_after: Measured coverage after each pass.
         planned_path: The path through the presses in the order pressed, from the plan's start: the
@@ -43,10 +42,14 @@ class PassesRun:
     """
 
     execution: Execution
-    indices: np.ndarray
     pass_of: np.ndarray
     coverage_after: list[float]
     planned_path: float
+
+    @property
+    def indices(self) -> np.ndarray:
+        """(W,) cloud indices of the presses, in the order pressed."""
+        return self.execution.indices
 
     @property
     def passes(self) -> int:
@@ -108,7 +111,7 @@ def wipe_in_passes(dish: Dish, cloud: PointCloud, indices, yaws, replan, target:
         clean |= run.covered
         coverage_after.append(float(clean.mean()))
     pressed = np.concatenate([r.indices for r in runs])
-    return PassesRun(_joined(runs, leads), pressed, np.array(pass_of, dtype=int), coverage_after,
+    return PassesRun(_joined(runs, leads), np.array(pass_of, dtype=int), coverage_after,
                      path_length(cloud.points, pressed, start))
 
 
