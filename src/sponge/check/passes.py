@@ -110,9 +110,9 @@ def wipe_in_passes(dish: Dish, cloud: PointCloud, indices, yaws, replan, target:
         pass_of += [k] * len(run.indices)
         clean |= run.covered
         coverage_after.append(float(clean.mean()))
-    pressed = np.concatenate([r.indices for r in runs])
-    return PassesRun(_joined(runs, leads), np.array(pass_of, dtype=int), coverage_after,
-                     path_length(cloud.points, pressed, start))
+    joined = _joined(runs, leads)
+    return PassesRun(joined, np.array(pass_of, dtype=int), coverage_after,
+                     path_length(cloud.points, joined.indices, start))
 
 
 def wipe_record(record: dict, model: ContactModel, passes: int, slide: bool = False, retries: int = 0,

@@ -8,7 +8,7 @@ from sponge.data.dataset_file import ContactDataset, DishRecord
 from sponge.data.jobs import SPLIT_NAMES
 from sponge.model.base import ContactModel, contact_metrics
 from sponge.perception.camera import PointCloud
-from sponge.sim.frames import tool_rotation
+from sponge.sim.frames import half_turn_yaw, tool_rotation
 
 
 def yaw_after_transform(normal: np.ndarray, yaw: float, rotation: np.ndarray) -> float:
@@ -16,7 +16,7 @@ def yaw_after_transform(normal: np.ndarray, yaw: float, rotation: np.ndarray) ->
     turned = rotation @ tool_rotation(normal, yaw)[:, 0]
     base = tool_rotation(rotation @ normal, 0.0)
     angle = np.arctan2(base[:, 1] @ turned, base[:, 0] @ turned)
-    return float((angle + np.pi / 2) % np.pi - np.pi / 2)  # the sponge is symmetric under a half turn
+    return float(half_turn_yaw(angle))
 
 
 def _posed(dish: DishRecord, rng) -> tuple[PointCloud, np.ndarray]:

@@ -6,6 +6,7 @@ import numpy as np
 
 from sponge.model.base import ContactModel
 from sponge.perception.camera import PointCloud
+from sponge.sim.frames import half_turn_yaw
 
 
 class MeasuredWhereKnown(ContactModel):
@@ -38,6 +39,6 @@ class MeasuredWhereKnown(ContactModel):
 
 def press_key(index, yaw) -> tuple[int, float]:
     """A hashable name for the press at cloud point ``index`` turned by ``yaw`` (radians)."""
-    # The sponge is symmetric under a half turn, and yaws go through JSON and degree conversions:
-    # equal to the microradian modulo pi is the same press.
-    return int(index), round(float((yaw + np.pi / 2) % np.pi - np.pi / 2), 6)
+    # Yaws go through JSON and degree conversions: equal to the microradian (modulo a half turn) is
+    # the same press.
+    return int(index), round(float(half_turn_yaw(yaw)), 6)

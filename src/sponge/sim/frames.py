@@ -5,6 +5,11 @@ from __future__ import annotations
 import numpy as np
 
 
+def half_turn_yaw(yaw):
+    """The yaw in [-pi/2, pi/2) that lays the sponge down the same way: it is symmetric under a half turn."""
+    return (yaw + np.pi / 2) % np.pi - np.pi / 2
+
+
 def tool_rotation(normal, yaw: float) -> np.ndarray:
     """(3, 3) rotation whose columns are the tool axes in the dish frame.
 

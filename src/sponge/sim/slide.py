@@ -18,6 +18,7 @@ from scipy.sparse import csgraph, csr_matrix
 from scipy.spatial import cKDTree
 
 from sponge.perception.camera import PointCloud
+from sponge.sim.frames import half_turn_yaw
 from sponge.sim.labels import LabelRule
 from sponge.sim.press import (PressResult, PressSpec, current_contact, finish, press, press_frame, settle,
                               unstable)
@@ -102,7 +103,7 @@ def slide_course(graph: SurfaceGraph, start: int, start_yaw: float, end: int, en
     bend = np.degrees(np.arccos(np.clip(np.sum(normals[span:] * normals[:-span], axis=1), -1, 1)))
     too_sharp = len(bend) and bend.max() > max_bend_deg
     lifted = f"lifted: the path bends {bend.max():.0f} deg within 1 cm" if too_sharp else ""
-    turn = (end_yaw - start_yaw + np.pi / 2) % np.pi - np.pi / 2
+    turn = half_turn_yaw(end_yaw - start_yaw)
     return Course(points, normals, start_yaw + turn * np.linspace(0.0, 1.0, len(points)), lifted)
 
 
