@@ -44,6 +44,16 @@ def test_bad_input_is_one_line_and_exit_2(capsys, args, needle):
     assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
 
 
+@pytest.mark.parametrize("args,command", [
+    (["press", "--dish", "bowl", "--index", "3", "--yaw", "0", "--bogus"], "sponge press"),
+    (["dataset", "info", "x.h5", "--bogus"], "sponge dataset info"),
+])
+def test_an_unknown_option_names_the_command_it_was_given_to(capsys, args, command):
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert err.strip() == f"sponge: error: unrecognized arguments: --bogus (see '{command} --help')"
+
+
 def test_unreadable_mesh_exits_2(tmp_path, capsys):
     bad = tmp_path / "broken.stl"
     bad.write_text("solid nothing\nendsolid\n")

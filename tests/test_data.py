@@ -52,7 +52,14 @@ def test_dish_spec_and_draws_are_deterministic(tmp_path):
     assert splits == pytest.approx([0.70, 0.15, 0.15], abs=0.07)
     ranged = draw_press(7, "bowl_00", TRAIN, 0, 2048, (1.0, 15.0), (5e3, 1e5), 5.0, 3e4)
     assert 1 <= ranged.force <= 15 and 5e3 <= ranged.young <= 1e5
-    for bad in ("bowl:x", "bowl:0", "teapot:3", "", "bowl:1,bowl:1"):
+    mesh = tmp_path / "cup.obj"
+    mesh.write_text("v 0 0 0\nv 0.1 0 0\nv 0 0.1 0\nv 0 0 0.1\nf 1 3 2\nf 1 2 4\nf 1 4 3\nf 2 3 4\n")
+    copies = parse_dish_spec(f"{mesh}:3", 7)
+    assert [e.key for e in copies] == ["mesh_cup", "mesh_cup_01", "mesh_cup_02"]
+    assert copies[0].stretch is None and copies[1].stretch != copies[2].stretch
+    assert copies == parse_dish_spec(f"{mesh}:3", 7) and copies[1] != parse_dish_spec(f"{mesh}:3", 8)[1]
+    assert copies[2].build().mesh.extents == pytest.approx(np.array(copies[2].stretch) * 0.1)
+    for bad in ("bowl:x", "bowl:0", "teapot:3", "", "bowl:1,bowl:1", f"{mesh}:0", f"{mesh},{mesh}:2"):
         with pytest.raises(InputError):
             parse_dish_spec(bad, 0)
 

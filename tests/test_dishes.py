@@ -4,7 +4,8 @@ import trimesh
 
 from sponge.exceptions import InputError
 from sponge.geometry.convex import convex_parts
-from sponge.geometry.dishes import FAMILIES, dish_from_source, make_dish, sample_dish
+from sponge.geometry.dishes import (FAMILIES, dish_from_source, make_dish, place_dish, sample_dish, sample_stretch,
+                                   stretch_dish)
 
 
 @pytest.mark.parametrize("family", FAMILIES)
@@ -51,6 +52,22 @@ def test_exact_convex_parts_tile_the_shell(family):
     samples = dish.mesh.sample(300, seed=rng)
     distance = np.min([np.abs(trimesh.proximity.signed_distance(h, samples)) for h in hulls], axis=0)
     assert distance.max() < 2e-4
+
+
+def test_a_stretched_dish_scales_about_its_axis_and_bottom_and_keeps_exact_parts():
+    dish = make_dish("bowl")
+    stretched = stretch_dish(dish, [1.2, 0.9, 1.5])
+    assert stretched.mesh.extents == pytest.approx(dish.mesh.extents * [1.2, 0.9, 1.5])
+    assert stretched.mesh.bounds[0][2] == pytest.approx(dish.mesh.bounds[0][2])  # still stands on the table
+    assert stretched.mesh.centroid[:2] == pytest.approx(dish.mesh.centroid[:2], abs=1e-9)
+    hulls = [trimesh.convex.convex_hull(p) for p in convex_parts(stretched)]
+    assert sum(h.volume for h in hulls) == pytest.approx(stretched.mesh.volume, rel=0.02)
+    assert stretched.mesh.volume == pytest.approx(dish.mesh.volume * 1.2 * 0.9 * 1.5, rel=1e-6)
+    again = dish_from_source(place_dish(stretched, 30, [0.1, 0, 0]).source)
+    assert np.allclose(again.mesh.vertices, place_dish(stretched, 30, [0.1, 0, 0]).mesh.vertices)
+    assert sample_stretch(3) == sample_stretch(3) != sample_stretch(4)
+    with pytest.raises(InputError, match="three positive"):
+        stretch_dish(dish, [1, 0, 1])
 
 
 def test_bad_parameters_are_refused():

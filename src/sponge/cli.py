@@ -13,7 +13,7 @@ from sponge.exceptions import SpongeError
 
 class _Parser(argparse.ArgumentParser):
     def error(self, message):  # one line, exit code 2, no usage dump
-        self.exit(2, f"sponge: error: {message} (see 'sponge {self.prog.split()[-1]} --help')\n")
+        self.exit(2, f"sponge: error: {message} (see '{self.prog} --help')\n")
 
 
 def _floats(text: str, count: int, what: str) -> list[float]:
@@ -646,9 +646,21 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _command_parser(parser: argparse.ArgumentParser, args: argparse.Namespace) -> argparse.ArgumentParser:
+    """The (sub)parser of the command ``args`` was parsed for (``dataset info`` included)."""
+    for action in parser._subparsers._group_actions:  # argparse keeps no public handle on them
+        sub = action.choices.get(getattr(args, action.dest, None))
+        if sub is not None:
+            return _command_parser(sub, args) if sub._subparsers else sub
+    return parser
+
+
 def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
     try:
-        args = build_parser().parse_args(argv)
+        args, extra = parser.parse_known_args(argv)
+        if extra:  # name the command whose options were wrong, not the top-level parser
+            _command_parser(parser, args).error(f"unrecognized arguments: {' '.join(extra)}")
     except SystemExit as exc:  # argparse: --help (0) or a usage error (2), already printed
         return int(exc.code or 0)
     try:

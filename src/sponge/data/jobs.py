@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from sponge.exceptions import InputError
-from sponge.geometry.dishes import FAMILIES, Dish, sample_dish
+from sponge.geometry.dishes import FAMILIES, Dish, sample_dish, sample_stretch, stretch_dish
 from sponge.geometry.mesh_io import load_dish
 
 TRAIN, HELDOUT = "train", "heldout"
@@ -37,6 +37,7 @@ class DishEntry:
         seed: Seed of the family sampler (procedural dishes).
         path: Mesh path (mesh files).
         up_axis: Up axis of the mesh file.
+        stretch: Scale factors (x, y, z) applied to the mesh (stretched copies), or None.
     """
 
     key: str
@@ -45,39 +46,46 @@ class DishEntry:
     seed: int | None = None
     path: str | None = None
     up_axis: str = "z"
+    stretch: tuple[float, float, float] | None = None
 
     def build(self) -> Dish:
         if self.family is not None:
             return sample_dish(self.family, self.seed)
-        return load_dish(self.path, up_axis=self.up_axis)
+        dish = load_dish(self.path, up_axis=self.up_axis)
+        return dish if self.stretch is None else stretch_dish(dish, self.stretch)
 
 
 def parse_dish_spec(spec: str, master_seed: int, role: str = TRAIN, up_axis: str = "z") -> list[DishEntry]:
-    """Parse ``bowl:4,plate:3,/path/to/mesh.obj`` into dish entries.
+    """Parse ``bowl:4,plate:3,/path/to/mesh.obj,/path/to/other.obj:3`` into dish entries.
 
     Family counts draw that many random members (seeded from the master seed, the family and the
     member number, and the role, so held-out dishes never repeat training dishes); other items are
-    mesh paths.
+    mesh paths. A count after a mesh path asks for the mesh and randomly stretched copies of it
+    (``sample_stretch``, seeded the same way) up to that many dishes.
     """
     entries = []
     prefix = "" if role == TRAIN else "heldout_"
     for item in [s.strip() for s in spec.split(",") if s.strip()]:
-        name, _, count = item.partition(":")
-        if name in FAMILIES:
+        name, _, count = item.rpartition(":") if ":" in item else (item, "", "")
+        if name in FAMILIES or _is_mesh(name):
             try:
                 n = int(count) if count else 1
             except ValueError:
                 raise InputError(f"dish count in {item!r} must be an integer, e.g. bowl:4") from None
             if n < 1:
                 raise InputError(f"dish count in {item!r} must be at least 1")
+        if name in FAMILIES:
             for k in range(n):
-                seed = int(np.random.SeedSequence([master_seed, _key_hash(name), k, role == HELDOUT]).generate_state(1)[0])
-                entries.append(DishEntry(f"{prefix}{name}_{k:02d}", role, family=name, seed=seed))
-        elif Path(item).suffix.lower() in {".obj", ".stl", ".ply", ".off"} or Path(item).exists():
-            if not Path(item).is_file():
-                raise InputError(f"mesh file {item!r} in the dish spec does not exist")
-            entries.append(DishEntry(f"{prefix}mesh_{Path(item).stem}", role, path=str(Path(item).resolve()),
-                                     up_axis=up_axis))
+                entries.append(DishEntry(f"{prefix}{name}_{k:02d}", role, family=name,
+                                         seed=_member_seed(master_seed, name, k, role)))
+        elif _is_mesh(name):
+            if not Path(name).is_file():
+                raise InputError(f"mesh file {name!r} in the dish spec does not exist")
+            key, path = f"{prefix}mesh_{Path(name).stem}", str(Path(name).resolve())
+            entries.append(DishEntry(key, role, path=path, up_axis=up_axis))
+            for k in range(1, n):
+                stretch = tuple(sample_stretch(_member_seed(master_seed, Path(name).stem, k, role)))
+                entries.append(DishEntry(f"{key}_{k:02d}", role, path=path, up_axis=up_axis, stretch=stretch))
         else:
             raise InputError(
                 f"dish spec item {item!r} is neither a family ({', '.join(FAMILIES)}, e.g. bowl:4) nor a mesh file"
@@ -88,6 +96,14 @@ def parse_dish_spec(spec: str, master_seed: int, role: str = TRAIN, up_axis: str
     if not entries:
         raise InputError("the dish spec is empty; name families with counts (bowl:4,plate:3) or mesh files")
     return entries
+
+
+def _is_mesh(name: str) -> bool:
+    return Path(name).suffix.lower() in {".obj", ".stl", ".ply", ".off"} or Path(name).exists()
+
+
+def _member_seed(master_seed: int, name: str, k: int, role: str) -> int:
+    return int(np.random.SeedSequence([master_seed, _key_hash(name), k, role == HELDOUT]).generate_state(1)[0])
 
 
 @dataclasses.dataclass(frozen=True)

@@ -374,6 +374,8 @@ def dish_from_source(source: dict) -> Dish:
         from sponge.geometry.mesh_io import load_dish
 
         dish = load_dish(source["path"], up_axis=source.get("up_axis", "z"))
+    if "stretch" in source:
+        dish = stretch_dish(dish, source["stretch"])
     if "placement" in source:
         dish = place_dish(dish, source["placement"]["yaw_deg"], source["placement"]["translation"])
     return dish
@@ -395,6 +397,30 @@ def place_dish(dish: Dish, yaw_deg: float, translation) -> Dish:
     parts = None if dish.convex_parts is None else tuple(p @ rotation.T + shift for p in dish.convex_parts)
     placement = {"yaw_deg": float(yaw_deg), "translation": [float(v) for v in shift]}
     return Dish(dish.name, mesh, parts, dict(dish.source, placement=placement))
+
+
+def stretch_dish(dish: Dish, factors) -> Dish:
+    """The dish scaled by ``factors`` (x, y, z) about its axis and its bottom: a new dish of the same make.
+
+    The axis is the centre of the dish's footprint, the bottom its lowest point. Scaling keeps
+    convex parts convex, so a procedural dish keeps its exact decomposition. Recorded in ``source``.
+    """
+    factors = np.asarray(factors, dtype=float)
+    if factors.shape != (3,) or not np.all(np.isfinite(factors)) or np.any(factors <= 0):
+        raise InputError(f"stretch factors must be three positive numbers (x, y, z), got {factors.tolist()}")
+    low, high = dish.mesh.bounds
+    pivot = np.array([(low[0] + high[0]) / 2, (low[1] + high[1]) / 2, low[2]])
+    scale = lambda v: (np.asarray(v) - pivot) * factors + pivot  # noqa: E731
+    mesh = trimesh.Trimesh(scale(dish.mesh.vertices), dish.mesh.faces, process=False)
+    parts = None if dish.convex_parts is None else tuple(scale(p) for p in dish.convex_parts)
+    return Dish(dish.name, mesh, parts, dict(dish.source, stretch=[float(f) for f in factors]))
+
+
+def sample_stretch(seed: int) -> list[float]:
+    """Random stretch factors, reproducible from ``seed``: 0.85-1.2x across (up to 8% out of round), 0.7-1.4x in height."""
+    rng = np.random.default_rng(seed)
+    across, round_off, height = rng.uniform(0.85, 1.2), rng.uniform(0.92, 1.08), rng.uniform(0.7, 1.4)
+    return [float(across * round_off), float(across / round_off), float(height)]
 
 
 def _check_positive(**values):
