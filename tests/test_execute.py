@@ -173,6 +173,7 @@ def test_sliding_between_two_presses_wipes_the_band_between_them():
     (["--planners", "ilp,magic"], "unknown planner"),
     (["--models", "local,psychic"], "unknown model"),
     (["--models", "paper"], "--paper-model"),
+    (["--models", "local", "--local-model", "no/such/folder", "--placements", "1"], "not a model folder"),
     (["--placements", "0"], "at least 1"),
     (["--dishes", "teapot"], "unknown dish"),
 ])

@@ -420,7 +420,7 @@ def cmd_benchmark(args) -> int:
         spec = BenchmarkSpec(dishes=names(args.dishes), up_axis=args.up_axis, placements=args.placements,
                              planners=names(args.planners), models=names(args.models), target=_target(args.target),
                              centres=args.centres, seed=args.seed, paper_model=args.paper_model,
-                             confidence=args.confidence, slide=args.slide, strokes=args.strokes,
+                             local_model=args.local_model, confidence=args.confidence, slide=args.slide, strokes=args.strokes,
                              out_of_reach=args.out_of_reach, retries=args.retries, passes=args.passes,
                              repair=args.repair)
     rows = run_benchmark(spec, args.out, log=(lambda text: None) if args.json else print)
@@ -594,6 +594,7 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--planners", default="paper,greedy,ilp")
     b.add_argument("--models", default="local,rigid", help="from local, paper, rigid, oracle (default local,rigid)")
     b.add_argument("--paper-model", help="trained paper model folder, for --models paper")
+    b.add_argument("--local-model", default="default", help="trained local model folder (default: the bundled one)")
     b.add_argument("--target", default="0.98", help="planning coverage target (default 0.98), or max")
     b.add_argument("--out-of-reach", default="max", choices=["max", "scale"],
                    help="where no candidate set reaches --target: plan every reachable point (max, default) "

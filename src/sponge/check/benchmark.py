@@ -44,6 +44,7 @@ class BenchmarkSpec:
         centres: Candidate points for the learned and rigid models; ``oracle_centres`` for the oracle,
             whose every candidate is a simulated press.
         points: Cloud size.
+        paper_model, local_model: Folders of the trained paper and local models ("default": bundled).
         slide: Execute with the sponge sliding between waypoints (``execute(slide=True)``).
         strokes: Plan greedy/ilp for sliding (``PlanSettings.strokes``); implies ``slide``.
         retries: Failed presses pressed again turned (``execute(retries=...)``).
@@ -67,6 +68,7 @@ class BenchmarkSpec:
     n_sets: int = 50
     seed: int = 0
     paper_model: str | None = None
+    local_model: str = "default"
     slide: bool = False
     strokes: bool = False
     retries: int = 0
@@ -99,15 +101,20 @@ def placement(seed: int, dish: str, k: int) -> tuple[float, list[float]]:
     return float(rng.uniform(-180, 180)), [float(rng.uniform(-0.1, 0.1)), float(rng.uniform(-0.1, 0.1)), 0.0]
 
 
-def _model(name: str, dish: Dish, spec: BenchmarkSpec):
+def _learned_models(spec: BenchmarkSpec) -> dict:
+    """The learned models the benchmark compares, loaded once (bad folders fail before anything runs)."""
     from sponge.model.nets import load_model
+
+    folders = {"local": spec.local_model, "paper": spec.paper_model}
+    return {name: load_model(folders[name]) for name in spec.models if name in folders}
+
+
+def _model(name: str, dish: Dish, learned: dict):
     from sponge.model.rigid import RigidFootprint
     from sponge.model.simulated import SimulatedContact
 
-    if name == "local":
-        return load_model("default")
-    if name == "paper":
-        return load_model(spec.paper_model)
+    if name in learned:
+        return learned[name]
     if name == "rigid":
         return RigidFootprint()
     return SimulatedContact(dish)
@@ -116,6 +123,7 @@ def _model(name: str, dish: Dish, spec: BenchmarkSpec):
 def run_benchmark(spec: BenchmarkSpec, out: str | Path, log=print) -> list[dict]:
     """Run (or resume) the benchmark into ``out/results.json``; returns all rows."""
     dishes = [resolve_dish(d, spec.up_axis) for d in spec.dishes]
+    learned = _learned_models(spec)
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise InputError(f"--out {str(out)!r} is a file; give a folder for the benchmark's results")
@@ -141,7 +149,7 @@ def run_benchmark(spec: BenchmarkSpec, out: str | Path, log=print) -> list[dict]
                 continue
             dish = place_dish(base, yaw, shift)
             cloud = capture(dish, spec.points)
-            models = {name: _model(name, dish, spec) for name in {m for m, _ in todo}}
+            models = {name: _model(name, dish, learned) for name in {m for m, _ in todo}}
             for model_name, planner in todo:
                 model = models[model_name]
                 settings = PlanSettings(planner=planner, target=spec.target, n_sets=spec.n_sets, seed=spec.seed + k,
