@@ -68,7 +68,17 @@ class PassesRun:
 def replanner(cloud: PointCloud, model: ContactModel, settings: PlanSettings, sponge: SpongeSpec = SpongeSpec(),
               spec: PressSpec = PressSpec()):
     """``replan(start, clean, made) -> Plan`` for ``wipe_in_passes``: the same planner, the clean points left
-    out, and the presses ``made = (indices, yaws, maps)`` so far answered with what they really touched."""
+    out, and the presses ``made = (indices, yaws, maps)`` so far answered with what they really touched.
+
+    A later pass plans every dirty point some press is predicted to reach, up to the target, whatever
+    ``settings.out_of_reach`` says: the first plan's "scale" leaves out the target's share of the
+    reachable points, but a pass cleans more than it was planned to (slides, a wider contact), and
+    what is then left of the reachable points falls under that share and would never be planned
+    (YCB plate: a pass at 97.1% left 33 reachable points dirty and planned nothing); "stop" would
+    end the run with an error after the presses already made.
+    """
+    settings = dataclasses.replace(settings, out_of_reach="max")
+
     def replan(start, clean, made):
         return plan_coverage(cloud, MeasuredWhereKnown(model, *made), settings, start, sponge, spec, clean=clean)
 
