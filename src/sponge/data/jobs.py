@@ -15,7 +15,7 @@ import numpy as np
 
 from sponge.exceptions import InputError
 from sponge.geometry.dishes import FAMILIES, Dish, sample_dish, sample_stretch, stretch_dish
-from sponge.geometry.mesh_io import load_dish
+from sponge.geometry.mesh_io import is_mesh_path, load_dish
 
 TRAIN, HELDOUT = "train", "heldout"
 SPLIT_NAMES = ("train", "val", "test", "heldout")
@@ -67,7 +67,7 @@ def parse_dish_spec(spec: str, master_seed: int, role: str = TRAIN, up_axis: str
     prefix = "" if role == TRAIN else "heldout_"
     for item in [s.strip() for s in spec.split(",") if s.strip()]:
         name, _, count = item.rpartition(":") if ":" in item else (item, "", "")
-        if name in FAMILIES or _is_mesh(name):
+        if name in FAMILIES or is_mesh_path(name):
             try:
                 n = int(count) if count else 1
             except ValueError:
@@ -78,7 +78,7 @@ def parse_dish_spec(spec: str, master_seed: int, role: str = TRAIN, up_axis: str
             for k in range(n):
                 entries.append(DishEntry(f"{prefix}{name}_{k:02d}", role, family=name,
                                          seed=_member_seed(master_seed, name, k, role)))
-        elif _is_mesh(name):
+        elif is_mesh_path(name):
             if not Path(name).is_file():
                 raise InputError(f"mesh file {name!r} in the dish spec does not exist")
             key, path = f"{prefix}mesh_{Path(name).stem}", str(Path(name).resolve())
@@ -96,10 +96,6 @@ def parse_dish_spec(spec: str, master_seed: int, role: str = TRAIN, up_axis: str
     if not entries:
         raise InputError("the dish spec is empty; name families with counts (bowl:4,plate:3) or mesh files")
     return entries
-
-
-def _is_mesh(name: str) -> bool:
-    return Path(name).suffix.lower() in {".obj", ".stl", ".ply", ".off"} or Path(name).exists()
 
 
 def _member_seed(master_seed: int, name: str, k: int, role: str) -> int:

@@ -62,13 +62,21 @@ def load_dish(path: str | Path, up_axis: str = "z") -> Dish:
     return Dish(name=path.stem, mesh=mesh, convex_parts=None, source=source)
 
 
+MESH_SUFFIXES = (".obj", ".stl", ".ply", ".off", ".glb", ".gltf")
+
+
+def is_mesh_path(name: str) -> bool:
+    """Whether a dish name is meant as a mesh file (a mesh suffix, or a file that exists)."""
+    return Path(name).suffix.lower() in MESH_SUFFIXES or Path(name).exists()
+
+
 def resolve_dish(name_or_path: str, up_axis: str = "z") -> Dish:
     """A built-in dish by family name ("bowl", "plate", "pan", "square"), or a mesh file by path."""
     from sponge.geometry.dishes import FAMILIES, make_dish
 
     if name_or_path in FAMILIES:
         return make_dish(name_or_path)
-    if Path(name_or_path).suffix.lower() in {".obj", ".stl", ".ply", ".off", ".glb", ".gltf"} or Path(name_or_path).exists():
+    if is_mesh_path(name_or_path):
         return load_dish(name_or_path, up_axis=up_axis)
     raise InputError(
         f"unknown dish {name_or_path!r}: use one of {', '.join(FAMILIES)} or the path of an OBJ, STL or PLY mesh"
