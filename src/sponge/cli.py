@@ -325,6 +325,7 @@ def _clean_points(path: str, n_points: int):
 
 
 def cmd_replan(args) -> int:
+    from sponge.check.passes import later_pass_settings
     from sponge.plan.plan_file import cloud_from_record, plan_record, read_plan, settings_from_record
     from sponge.plan.planner import plan_coverage
     from sponge.sim.press import PressSpec
@@ -342,7 +343,8 @@ def cmd_replan(args) -> int:
     model = resolve_model(record["model"]["path"], sponge)
     waypoints = record["waypoints"]
     start = waypoints[-1]["position"] if waypoints else record.get("start")
-    plan = plan_coverage(cloud, model, settings_from_record(record), start, sponge, press, clean=clean)
+    plan = plan_coverage(cloud, model, later_pass_settings(settings_from_record(record)), start, sponge, press,
+                         clean=clean)
     again = plan_record(plan, cloud, dish=record["dish"], model=record["model"], sponge=record["sponge"],
                         press=record["press"], start=start, command=["sponge", *sys.argv[1:]])
     again["replanned_from"] = {"plan": str(args.plan), "clean_points": int(clean.sum())}

@@ -65,19 +65,25 @@ class PassesRun:
                 "planned_path_length_m": round(self.planned_path, 5)}
 
 
+def later_pass_settings(settings: PlanSettings) -> PlanSettings:
+    """The settings of a plan for what a pass left dirty: every dirty point some press is predicted
+    to reach, up to the target, whatever ``settings.out_of_reach`` says.
+
+    The first plan's "scale" leaves out the target's share of the reachable points, but a pass
+    cleans more than it was planned to (slides, a wider contact), and what is then left of the
+    reachable points falls under that share and would never be planned (YCB plate: a pass at 97.1%
+    left 33 reachable points dirty and planned nothing); "stop" would end the run with an error
+    after the presses already made.
+    """
+    return dataclasses.replace(settings, out_of_reach="max")
+
+
 def replanner(cloud: PointCloud, model: ContactModel, settings: PlanSettings, sponge: SpongeSpec = SpongeSpec(),
               spec: PressSpec = PressSpec()):
-    """``replan(start, clean, made) -> Plan`` for ``wipe_in_passes``: the same planner, the clean points left
-    out, and the presses ``made = (indices, yaws, maps)`` so far answered with what they really touched.
-
-    A later pass plans every dirty point some press is predicted to reach, up to the target, whatever
-    ``settings.out_of_reach`` says: the first plan's "scale" leaves out the target's share of the
-    reachable points, but a pass cleans more than it was planned to (slides, a wider contact), and
-    what is then left of the reachable points falls under that share and would never be planned
-    (YCB plate: a pass at 97.1% left 33 reachable points dirty and planned nothing); "stop" would
-    end the run with an error after the presses already made.
-    """
-    settings = dataclasses.replace(settings, out_of_reach="max")
+    """``replan(start, clean, made) -> Plan`` for ``wipe_in_passes``: the planner of ``later_pass_settings``,
+    the clean points left out, and the presses ``made = (indices, yaws, maps)`` so far answered with what
+    they really touched."""
+    settings = later_pass_settings(settings)
 
     def replan(start, clean, made):
         return plan_coverage(cloud, MeasuredWhereKnown(model, *made), settings, start, sponge, spec, clean=clean)
