@@ -123,6 +123,7 @@ def test_quick_benchmark_writes_table_and_resumes(capsys, tmp_path):
                                                           ("rigid", "paper"), ("rigid", "ilp")}
     for r in rows:
         assert 0.3 < r["coverage"] <= 1 and r["waypoints"] >= 3
+        assert r["first_pass_path_m"] == pytest.approx(r["path_length_m"], abs=2e-4)  # one pass: all of it
     assert "| plate | local | ilp |" in (out / "table.md").read_text()
     assert (out / "coverage_vs_waypoints.png").read_bytes()[:4] == b"\x89PNG"
     before = (out / "results.json").read_bytes()

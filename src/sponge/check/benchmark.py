@@ -23,6 +23,7 @@ from sponge.geometry.mesh_io import resolve_dish
 from sponge.perception.camera import capture
 from sponge.plan.plan_file import write_json
 from sponge.plan.planner import PLANNERS, PlanSettings, plan_coverage
+from sponge.plan.tour import path_length
 
 MODELS = ("local", "paper", "rigid", "oracle")
 
@@ -173,6 +174,7 @@ def run_benchmark(spec: BenchmarkSpec, out: str | Path, log=print) -> list[dict]
                            target_used="max" if plan.target_used is None else round(plan.target_used, 5),
                            passes=wiped.passes, first_pass_coverage=round(wiped.coverage_after[0], 5),
                            first_pass_waypoints=int((wiped.pass_of == 0).sum()),
+                           first_pass_path_m=round(path_length(cloud.points, wiped.indices[wiped.pass_of == 0]), 4),
                            repair_presses=int(run.repaired.sum()))
                 rows.append(row)
                 write_json(results_path, {"spec": spec.key(), "rows": rows,
