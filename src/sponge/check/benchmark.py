@@ -262,6 +262,8 @@ def save_outputs(rows: list[dict], out: str | Path) -> dict:
     for model in dict.fromkeys(e["model"] for e in table):
         ax.scatter([], [], marker="o", c=colours[model], label=f"{model} model")
     ax.axhline(98, color="#d62728", lw=0.8, ls="--", label="98% goal")
+    low, high = ax.get_ylim()
+    ax.set_ylim(low, min(high, 100.5))  # coverage stops at 100%
     ax.set_xlabel("waypoints (mean over placements)")
     ax.set_ylabel("executed coverage (%)")
     ax.set_title("coverage against waypoints, per dish")
