@@ -14,7 +14,8 @@ from sponge.model.rigid import RigidFootprint
 from sponge.perception.camera import capture
 from sponge.perception.cloud_io import cloud_from_points
 from sponge.plan.candidates import fits
-from sponge.plan.cover import check_reachable, covered_by, greedy_cover, ilp_cover, lp_lower_bound, random_covers
+from sponge.plan.cover import (check_reachable, covered_by, greedy_cover, ilp_cover, lp_lower_bound, lp_relaxation,
+                               needed_points, random_covers, rounded_cover)
 from sponge.plan.plan_file import cloud_from_record, plan_record, read_plan, write_json
 from sponge.plan.planner import PlanSettings, plan_coverage
 from sponge.plan.shorten import shorten_tour
@@ -55,6 +56,25 @@ def test_lp_bound_alone_matches_the_integer_programs_and_can_be_left_to_the_call
     assert lp_lower_bound(GREEDY_TRAP) == ilp_cover(GREEDY_TRAP).lower_bound == 2
     unbounded = ilp_cover(GREEDY_TRAP, lower_bound=False)  # the branch and bound's own proof
     assert sorted(unbounded.rows) == [0, 1] and unbounded.lower_bound in (None, 2)
+
+
+def test_rounding_the_lp_solution_finds_what_greedy_misses_and_keeps_no_redundant_press():
+    relaxation = lp_relaxation(GREEDY_TRAP)
+    assert relaxation.bound == 2 and np.allclose(relaxation.x, [1, 1, 0, 0, 0])
+    assert sorted(rounded_cover(GREEDY_TRAP, relaxation).rows) == [0, 1]  # greedy: 3 presses
+    rng = np.random.default_rng(3)
+    hits = rng.random((60, 200)) < 0.08
+    for target, need, matrix in [(1.0, 1.0, hits), (0.9, 1.0, hits),
+                                 (1.0, 1.5, np.where(hits, rng.uniform(0.5, 2.0, hits.shape), 0.0))]:
+        matrix = matrix.astype(float)
+        matrix[0, ~covered_by(matrix, np.arange(60), need)] = need  # every point reachable
+        rows = rounded_cover(matrix, lp_relaxation(matrix, target, need), target, need).rows
+        needed = needed_points(target, 200)
+        assert covered_by(matrix, rows, need).sum() >= needed
+        assert len(set(rows.tolist())) == len(rows)
+        for k in range(len(rows)):  # no press can go
+            assert covered_by(matrix, np.delete(rows, k), need).sum() < needed
+        assert len(ilp_cover(matrix, target, 0.0, need).rows) <= min(len(rows), len(greedy_cover(matrix, target, need).rows))
 
 
 def test_partial_target_and_unreachable_target():

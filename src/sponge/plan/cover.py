@@ -94,15 +94,8 @@ def greedy_cover(matrix: np.ndarray, target: float | None = 1.0, need: float = 1
     began = time.perf_counter()
     needed = check_reachable(matrix, target, need)
     strength = np.asarray(matrix, dtype=float)
-    have = np.zeros(strength.shape[1])
-    rows: list[int] = []
-    while reaches(have, need).sum() < needed:
-        gains = np.minimum(strength, np.maximum(need - have, 0.0)).sum(axis=1)
-        gains[rows] = -1.0  # a press repeated adds nothing real
-        row = int(np.argmax(gains))
-        rows.append(row)
-        have += strength[row]
-    return Cover(np.array(rows, dtype=int), reaches(have, need), None, False, time.perf_counter() - began)
+    rows = np.array(_completed(strength, [], needed, need), dtype=int)
+    return Cover(rows, covered_by(strength, rows, need), None, False, time.perf_counter() - began)
 
 
 def ilp_cover(matrix: np.ndarray, target: float | None = 1.0, time_limit: float = 0.3, need: float = 1.0,
@@ -111,41 +104,131 @@ def ilp_cover(matrix: np.ndarray, target: float | None = 1.0, time_limit: float 
 
     Full cover: min sum x  s.t.  S^T x >= need on every point.  Partial (``target`` < 1): a variable
     y per point in [0, 1] with S^T x >= need y and sum y >= needed (y need not be declared integral:
-    for 0/1 x the best y is 0/1 anyway). With ``lower_bound`` the LP relaxation is solved first for
-    the bound (``lp_lower_bound``), which the branch-and-bound's dual bound may raise, and the
-    branch-and-bound gets what is left of ``time_limit``; without it the branch and bound gets all of
-    it and the bound is only its dual bound (None if it proved nothing), so that a caller can solve
-    the LP beside it. ``program``: ``cover_program`` of the same arguments, when the caller has it.
+    for 0/1 x the best y is 0/1 anyway). With ``lower_bound`` the LP relaxation is solved first, for
+    the bound and for a cover rounded from its solution (``rounded_cover``), and the branch and bound
+    gets what is left of ``time_limit``; without it the branch and bound gets all of it and the bound
+    is only its dual bound (None if it proved nothing), so that a caller can solve the relaxation
+    beside it. The fewest presses of greedy, the rounding and the branch and bound win.
+    ``program``: ``cover_program`` of the same arguments, when the caller has it.
     """
     began = time.perf_counter()
     needed = check_reachable(matrix, target, need)
-    greedy = greedy_cover(matrix, target, need)
     strength = np.asarray(matrix, dtype=float)
+    covers = [greedy_cover(matrix, target, need).rows]
     program = program or _program(strength, needed, need)
-    bound = _solve_relaxation(program) if lower_bound else None
+    bound = None
+    if lower_bound:
+        relaxation = lp_relaxation(matrix, target, need, program)
+        bound = relaxation.bound
+        covers.append(rounded_cover(matrix, relaxation, target, need).rows)
     remaining = max(0.05, time_limit - (time.perf_counter() - began))
     result = optimize.milp(**program, options={"time_limit": remaining, "disp": False})
     dual = getattr(result, "mip_dual_bound", None)
     if dual is not None and np.isfinite(dual) and dual > 1e-6:
         bound = max(bound or 0, math.ceil(dual - 1e-6))
-    rows = greedy.rows
-    m = strength.shape[0]
     if result.x is not None:
-        chosen = np.flatnonzero(result.x[:m] > 0.5)
-        if covered_by(strength, chosen, need).sum() >= needed and len(chosen) <= len(rows):
-            rows = chosen
-    return Cover(np.asarray(rows, dtype=int), covered_by(strength, rows, need), bound,
-                 bound is not None and len(rows) <= bound, time.perf_counter() - began)
+        chosen = np.flatnonzero(result.x[:strength.shape[0]] > 0.5)
+        if covered_by(strength, chosen, need).sum() >= needed:
+            covers.append(chosen)
+    rows = fewest(covers)
+    return Cover(rows, covered_by(strength, rows, need), bound, bound is not None and len(rows) <= bound,
+                 time.perf_counter() - began)
 
 
-def lp_lower_bound(matrix: np.ndarray, target: float | None = 1.0, need: float = 1.0,
-                   program: dict | None = None) -> int:
-    """No cover of ``target`` from these rows has fewer presses: the set cover's LP relaxation, rounded up.
+def fewest(covers) -> np.ndarray:
+    """The cover with the fewest rows (the first of them on a tie)."""
+    return min((np.asarray(rows, dtype=int) for rows in covers), key=len)
+
+
+@dataclasses.dataclass(frozen=True)
+class Relaxation:
+    """The set cover's LP relaxation: its optimum rounded up (a lower bound) and its solution.
+
+    Attributes:
+        bound: No cover of the target from these rows has fewer presses.
+        x: (M,) the relaxed choice of each row, in [0, 1] (zeros if the LP failed).
+    """
+
+    bound: int
+    x: np.ndarray
+
+
+def lp_relaxation(matrix: np.ndarray, target: float | None = 1.0, need: float = 1.0,
+                  program: dict | None = None) -> Relaxation:
+    """The LP relaxation of ``ilp_cover``'s program.
 
     HiGHS releases the GIL, so this can run in a thread beside the cover and the tour.
     ``program``: ``cover_program`` of the same arguments, when the caller has it.
     """
-    return _solve_relaxation(program or cover_program(matrix, target, need))
+    program = program or cover_program(matrix, target, need)
+    relaxed = optimize.milp(**{**program, "integrality": np.zeros_like(program["integrality"])})
+    m = np.asarray(matrix).shape[0]
+    if not relaxed.success:
+        return Relaxation(1, np.zeros(m))
+    return Relaxation(math.ceil(relaxed.fun - 1e-6), np.clip(relaxed.x[:m], 0.0, 1.0))
+
+
+def lp_lower_bound(matrix: np.ndarray, target: float | None = 1.0, need: float = 1.0,
+                   program: dict | None = None) -> int:
+    """No cover of ``target`` from these rows has fewer presses: the set cover's LP relaxation, rounded up."""
+    return lp_relaxation(matrix, target, need, program).bound
+
+
+# Each level seeds a cover with the rows the LP sets at least that high. Which level wins differs by
+# dish (0.5 on the built-in bowl, 0.2 on the plate); the sweep costs ~0.3 s on a 512 x 2048 matrix.
+ROUNDING_LEVELS = (0.99, 0.9, 0.75, 0.5, 0.3, 0.2, 0.1, 0.05, 1e-6)
+
+
+def rounded_cover(matrix: np.ndarray, relaxation: Relaxation, target: float | None = 1.0,
+                  need: float = 1.0) -> Cover:
+    """A cover rounded from the LP solution, the smallest over ``ROUNDING_LEVELS``.
+
+    Per level: the rows the LP sets at least that high, completed greedily to the target, then rid
+    of the rows the others make redundant (lowest LP value first). Where the branch and bound finds
+    nothing in its time (the built-in bowl and plate at 0.3 s), this is what beats greedy.
+    """
+    began = time.perf_counter()
+    needed = check_reachable(matrix, target, need)
+    strength = np.asarray(matrix, dtype=float)
+    x = relaxation.x
+    covers = []
+    for level in ROUNDING_LEVELS:
+        rows = _completed(strength, list(np.flatnonzero(x >= level)), needed, need)
+        covers.append(_without_redundant(strength, rows, needed, need, order=np.argsort(x[rows], kind="stable")))
+    rows = fewest(covers)
+    return Cover(rows, covered_by(strength, rows, need), relaxation.bound, len(rows) <= relaxation.bound,
+                 time.perf_counter() - began)
+
+
+def _completed(strength: np.ndarray, rows: list[int], needed: int, need: float) -> list[int]:
+    """``rows``, then the largest marginal coverage first until ``needed`` points are covered."""
+    have = strength[rows].sum(axis=0)
+    deficit = np.maximum(need - have, 0.0)
+    gains = np.minimum(strength, deficit).sum(axis=1)
+    while reaches(have, need).sum() < needed:
+        gains[rows] = -1.0  # a press repeated adds nothing real
+        row = int(np.argmax(gains))
+        rows.append(row)
+        have += strength[row]
+        # Only the columns the new row touches change their deficit: update the gains there.
+        touched = np.flatnonzero(strength[row] > 0)
+        after = np.maximum(need - have[touched], 0.0)
+        block = strength[:, touched]
+        gains -= (np.minimum(block, deficit[touched]) - np.minimum(block, after)).sum(axis=1)
+        deficit[touched] = after
+    return rows
+
+
+def _without_redundant(strength: np.ndarray, rows, needed: int, need: float, order) -> np.ndarray:
+    """``rows`` less each row (taken in ``order``) without which the others still cover ``needed`` points."""
+    rows = np.asarray(rows, dtype=int)
+    keep = np.ones(len(rows), dtype=bool)
+    have = strength[rows].sum(axis=0)
+    for k in order:
+        without = have - strength[rows[k]]
+        if keep.sum() > 1 and reaches(without, need).sum() >= needed:
+            keep[k], have = False, without
+    return rows[keep]
 
 
 def cover_program(matrix: np.ndarray, target: float | None = 1.0, need: float = 1.0) -> dict:
@@ -172,11 +255,6 @@ def _program(strength: np.ndarray, needed: int, need: float) -> dict:
                 constraints=[optimize.LinearConstraint(link, lb=0, ub=np.inf),
                              optimize.LinearConstraint(total, lb=needed, ub=np.inf)],
                 integrality=np.concatenate([np.ones(m), np.zeros(k)]), bounds=optimize.Bounds(0, 1))
-
-
-def _solve_relaxation(program: dict) -> int:
-    relaxed = optimize.milp(**{**program, "integrality": np.zeros_like(program["integrality"])})
-    return math.ceil(relaxed.fun - 1e-6) if relaxed.success else 1
 
 
 def random_covers(predict, fits, n_points: int, target: float, n_sets: int = 50, seed: int = 0,

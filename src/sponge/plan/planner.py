@@ -12,8 +12,9 @@ from sponge.exceptions import InputError
 from sponge.model.base import ContactModel
 from sponge.perception.camera import PointCloud
 from sponge.plan.candidates import DEFAULT_YAWS_DEG, Candidates, candidates_at, fits, make_candidates, spread_out
-from sponge.plan.cover import (OUT_OF_REACH, Cover, check_reachable, cover_program, covered_by, greedy_cover,
-                               ilp_cover, lp_lower_bound, needed_points, random_covers, reaches)
+from sponge.plan.cover import (OUT_OF_REACH, Cover, check_reachable, cover_program, covered_by, fewest,
+                               greedy_cover, ilp_cover, lp_relaxation, needed_points, random_covers, reaches,
+                               rounded_cover)
 from sponge.plan.shorten import shorten_tour
 from sponge.plan.strokes import StrokePredictor, prune_with_strokes
 from sponge.plan.tour import path_length, routing_tour, two_opt
@@ -98,7 +99,7 @@ class Plan:
         target_used: The coverage the cover was asked for after ``out_of_reach`` (None: every reachable
             point); the paper planner's is its target.
         timings: Seconds spent per stage ("candidates", "predict", "cover", "tour", "total"; "bound": the LP
-            bound, solved beside the cover and the tour).
+            relaxation, and for ilp the cover rounded from it, solved beside the cover).
     """
 
     indices: np.ndarray
@@ -203,24 +204,28 @@ def plan_coverage(cloud: PointCloud, model: ContactModel, settings: PlanSettings
                         candidates=len(candidates), unreachable=unreachable, path_length=0.0,
                         target_used=target_used, timings={k: round(v, 4) for k, v in timings.items()},
                         settings=settings)
-        # The LP bound takes as long as the cover and the tour on some dishes (0.6 s on the built-in
-        # bowl); HiGHS releases the GIL, so it is solved beside them, on the other core.
+        # The LP relaxation takes as long as the cover on some dishes (0.6 s on the built-in bowl);
+        # HiGHS releases the GIL, so it is solved beside greedy and the branch and bound, on the
+        # other core. Its solution rounds to the ILP planner's cover where the branch and bound finds
+        # none in its time.
+        tic_cover = time.perf_counter()
         program = cover_program(matrix, target_used, need)
         with ThreadPoolExecutor(max_workers=1) as pool:
-            bound = pool.submit(_timed, lp_lower_bound, matrix, target_used, need, program)
+            relaxed = pool.submit(_timed, _relax, matrix, target_used, need, program, settings.planner == "ilp")
             cover: Cover = (ilp_cover(matrix, target_used, settings.time_limit, need, lower_bound=False,
                                       program=program)
                             if settings.planner == "ilp" else greedy_cover(matrix, target_used, need))
-            timings["cover"] = cover.solve_time
-            tic = time.perf_counter()  # the tour: rows come back in visiting order
-            positions = cloud.points[candidates.indices]
-            rows = (shorten_tour(matrix, cover.rows, positions, needed, need, start) if settings.shorten
-                    else cover.rows[routing_tour(positions[cover.rows], start)])
-            timings["tour"] = time.perf_counter() - tic
-            lp_bound, timings["bound"] = bound.result()
+            (relaxation, rounded), timings["bound"] = relaxed.result()
+        rows = cover.rows if rounded is None else fewest([cover.rows, rounded.rows])
+        timings["cover"] = time.perf_counter() - tic_cover
+        tic = time.perf_counter()  # the tour: rows come back in visiting order
+        positions = cloud.points[candidates.indices]
+        rows = (shorten_tour(matrix, rows, positions, needed, need, start) if settings.shorten
+                else rows[routing_tour(positions[rows], start)])
+        timings["tour"] = time.perf_counter() - tic
         indices, yaws = candidates.indices[rows], candidates.yaws[rows]
         maps, covered = probs[rows] >= model.threshold, covered_by(matrix, rows, need)
-        lower_bound, scored = max(lp_bound, cover.lower_bound or 0), len(candidates)
+        lower_bound, scored = max(relaxation.bound, cover.lower_bound or 0), len(candidates)
     if settings.strokes:
         tic = time.perf_counter()
         strokes = StrokePredictor(cloud, probabilities, strengths)
@@ -244,6 +249,12 @@ def _clean_mask(clean, n_points: int) -> np.ndarray:
         raise InputError(f"the clean points must be a bool mask over the cloud's {n_points} points, "
                          f"got {clean.dtype} of shape {clean.shape}")
     return clean
+
+
+def _relax(matrix, target, need, program, rounding: bool):
+    """The LP relaxation and, with ``rounding``, the cover rounded from it (None without)."""
+    relaxation = lp_relaxation(matrix, target, need, program)
+    return relaxation, rounded_cover(matrix, relaxation, target, need) if rounding else None
 
 
 def _timed(function, *args):
