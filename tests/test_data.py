@@ -88,6 +88,14 @@ def test_generation_is_the_same_for_any_worker_count_and_resumes(tmp_path):
     extensions = dataset_file.summary(grown)["extensions"]
     assert [e["added"] for e in extensions] == [["bowl_00"]] and extensions[0]["command"][-1] == "grow"
     assert np.array_equal(grown.dishes["plate_00"].presses["index"], plate.presses["index"])
+    # A dish added but never pressed that a later command no longer names is dropped; pressed ones stay.
+    pan = [(e, 0) for e in parse_dish_spec("pan:1", 0, TRAIN)]
+    assert "pan_00" in generate(tmp_path / "two.h5", small_dishes(presses=5) + bowl + pan, seed=3, config=SMALL,
+                                workers=1, progress=False).dishes
+    cut = generate(tmp_path / "two.h5", small_dishes(presses=5), seed=3, config=SMALL, workers=1, progress=False,
+                   command=["sponge", "generate", "cut"])
+    assert "pan_00" not in dataset_file.load(tmp_path / "two.h5").dishes and "bowl_00" in cut.dishes
+    assert dataset_file.summary(cut)["extensions"][-1]["dropped"] == ["pan_00"]
 
 
 def test_ray_executor_matches_local(tmp_path):

@@ -208,9 +208,16 @@ def generate(
             record.target_presses = max(record.target_presses, target)
         states[entry.key] = _DishState(record)
         entries[entry.key] = entry
-    if added and path.exists():  # the file grows: say by which command, beside the one that made it
+    # A dish an earlier run added but never pressed, that this command no longer names, is dropped:
+    # a spec cut back before those dishes started leaves no empty dishes in the file.
+    dropped = [key for key, record in dataset.dishes.items() if key not in entries and record.count == 0]
+    for key in dropped:
+        del dataset.dishes[key]
+    if (added or dropped) and path.exists():  # the file changes: say by which command, beside the one that made it
+        change = {"added": added} if added else {}
+        change.update({"dropped": dropped} if dropped else {})
         dataset.attrs["extensions"] = json.dumps(json.loads(dataset.attrs.get("extensions", "[]")) + [
-            {"at": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), "command": command or [], "added": added}])
+            {"at": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), "command": command or [], **change}])
     dataset_file.save(dataset, path)
 
     pool = make_executor(executor, workers, ray_address)
