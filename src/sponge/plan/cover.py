@@ -181,33 +181,43 @@ ROUNDING_LEVELS = (0.99, 0.9, 0.75, 0.5, 0.3, 0.2, 0.1, 0.05, 1e-6)
 
 def rounded_cover(matrix: np.ndarray, relaxation: Relaxation, target: float | None = 1.0,
                   need: float = 1.0) -> Cover:
-    """A cover rounded from the LP solution, the smallest over ``ROUNDING_LEVELS``.
+    """A cover rounded from the LP solution, the smallest of several.
 
-    Per level: the rows the LP sets at least that high, completed greedily to the target, then rid
-    of the rows the others make redundant (lowest LP value first). Where the branch and bound finds
-    nothing in its time (the built-in bowl and plate at 0.3 s), this is what beats greedy.
+    Per level of ``ROUNDING_LEVELS``: the rows the LP sets at least that high, completed greedily to
+    the target, then rid of the rows the others make redundant (lowest LP value first); and one
+    greedy that weighs each row's gain by its LP value. Where the branch and bound finds nothing in
+    its time (the built-in bowl and plate at 0.3 s), this is what beats greedy.
     """
     began = time.perf_counter()
     needed = check_reachable(matrix, target, need)
     strength = np.asarray(matrix, dtype=float)
     x = relaxation.x
+
+    def order(rows):  # lowest LP value first
+        return np.argsort(x[rows], kind="stable")
+
     covers = []
     for level in ROUNDING_LEVELS:
         rows = _completed(strength, list(np.flatnonzero(x >= level)), needed, need)
-        covers.append(_without_redundant(strength, rows, needed, need, order=np.argsort(x[rows], kind="stable")))
+        covers.append(_without_redundant(strength, rows, needed, need, order(rows)))
+    # And one greedy that weighs each row's gain by its LP value (28 presses on the YCB bowl, where
+    # the levels give 29).
+    rows = _completed(strength, list(np.flatnonzero(x >= 0.999)), needed, need, weight=x + 1e-3)
+    covers.append(_without_redundant(strength, rows, needed, need, order(rows)))
     rows = fewest(covers)
     return Cover(rows, covered_by(strength, rows, need), relaxation.bound, len(rows) <= relaxation.bound,
                  time.perf_counter() - began)
 
 
-def _completed(strength: np.ndarray, rows: list[int], needed: int, need: float) -> list[int]:
-    """``rows``, then the largest marginal coverage first until ``needed`` points are covered."""
+def _completed(strength: np.ndarray, rows: list[int], needed: int, need: float, weight=None) -> list[int]:
+    """``rows``, then the largest marginal coverage (times ``weight``, per row) first until ``needed``
+    points are covered."""
     have = strength[rows].sum(axis=0)
     deficit = np.maximum(need - have, 0.0)
     gains = np.minimum(strength, deficit).sum(axis=1)
     while reaches(have, need).sum() < needed:
         gains[rows] = -1.0  # a press repeated adds nothing real
-        row = int(np.argmax(gains))
+        row = int(np.argmax(gains if weight is None else gains * weight))
         rows.append(row)
         have += strength[row]
         # Only the columns the new row touches change their deficit: update the gains there.
