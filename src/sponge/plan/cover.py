@@ -175,7 +175,7 @@ def lp_lower_bound(matrix: np.ndarray, target: float | None = 1.0, need: float =
 
 
 # Each level seeds a cover with the rows the LP sets at least that high. Which level wins differs by
-# dish (0.5 on the built-in bowl, 0.2 on the plate); the sweep costs ~0.3 s on a 512 x 2048 matrix.
+# dish (0.5 on the built-in bowl, 0.2 on the plate); the sweep costs 0.1-0.2 s on a 512 x 2048 matrix.
 ROUNDING_LEVELS = (0.99, 0.9, 0.75, 0.5, 0.3, 0.2, 0.1, 0.05, 1e-6)
 
 

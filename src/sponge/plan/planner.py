@@ -206,8 +206,8 @@ def plan_coverage(cloud: PointCloud, model: ContactModel, settings: PlanSettings
                         settings=settings)
         # The LP relaxation takes as long as the cover on some dishes (0.6 s on the built-in bowl);
         # HiGHS releases the GIL, so it is solved beside greedy and the branch and bound, on the
-        # other core. Its solution rounds to the ILP planner's cover where the branch and bound finds
-        # none in its time.
+        # other core. For the ILP planner its solution is also rounded into covers, and the smallest
+        # cover wins (in 0.3 s the branch and bound rarely finishes its root node).
         tic_cover = time.perf_counter()
         program = cover_program(matrix, target_used, need)
         with ThreadPoolExecutor(max_workers=1) as pool:
