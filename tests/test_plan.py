@@ -14,7 +14,7 @@ from sponge.model.rigid import RigidFootprint
 from sponge.perception.camera import capture
 from sponge.perception.cloud_io import cloud_from_points
 from sponge.plan.candidates import fits
-from sponge.plan.cover import (check_reachable, covered_by, greedy_cover, ilp_cover, lp_lower_bound, lp_relaxation,
+from sponge.plan.cover import (check_reachable, covered_by, greedy_cover, ilp_cover, lp_relaxation,
                                needed_points, random_covers, rounded_cover)
 from sponge.plan.plan_file import cloud_from_record, plan_record, read_plan, write_json
 from sponge.plan.planner import PlanSettings, plan_coverage
@@ -52,8 +52,8 @@ def test_lp_bound_alone_matches_the_integer_programs_and_can_be_left_to_the_call
     # Three points, each pair a set: the LP takes every set at 1/2 (1.5, so 2); a partial
     # target of 2 points needs one set (LP 1).
     triangle = _matrix([[0, 1], [1, 2], [0, 2]], 3)
-    assert lp_lower_bound(triangle) == 2 and lp_lower_bound(triangle, 2 / 3) == 1
-    assert lp_lower_bound(GREEDY_TRAP) == ilp_cover(GREEDY_TRAP).lower_bound == 2
+    assert lp_relaxation(triangle).bound == 2 and lp_relaxation(triangle, 2 / 3).bound == 1
+    assert lp_relaxation(GREEDY_TRAP).bound == ilp_cover(GREEDY_TRAP).lower_bound == 2
     unbounded = ilp_cover(GREEDY_TRAP, lower_bound=False)  # the branch and bound's own proof
     assert sorted(unbounded.rows) == [0, 1] and unbounded.lower_bound in (None, 2)
 

@@ -168,12 +168,6 @@ def lp_relaxation(matrix: np.ndarray, target: float | None = 1.0, need: float = 
     return Relaxation(math.ceil(relaxed.fun - 1e-6), np.clip(relaxed.x[:m], 0.0, 1.0))
 
 
-def lp_lower_bound(matrix: np.ndarray, target: float | None = 1.0, need: float = 1.0,
-                   program: dict | None = None) -> int:
-    """No cover of ``target`` from these rows has fewer presses: the set cover's LP relaxation, rounded up."""
-    return lp_relaxation(matrix, target, need, program).bound
-
-
 # Each level seeds a cover with the rows the LP sets at least that high. Which level wins differs by
 # dish (0.5 on the built-in bowl, 0.2 on the plate); the sweep costs 0.1-0.2 s on a 512 x 2048 matrix.
 ROUNDING_LEVELS = (0.99, 0.9, 0.75, 0.5, 0.3, 0.2, 0.1, 0.05, 1e-6)
@@ -243,7 +237,7 @@ def _without_redundant(strength: np.ndarray, rows, needed: int, need: float, ord
 
 def cover_program(matrix: np.ndarray, target: float | None = 1.0, need: float = 1.0) -> dict:
     """The integer program of ``ilp_cover`` (``scipy.optimize.milp`` arguments), to build once for
-    both ``lp_lower_bound`` and ``ilp_cover`` (~0.07 s on a 512 x 2048 matrix)."""
+    both ``lp_relaxation`` and ``ilp_cover`` (~0.07 s on a 512 x 2048 matrix)."""
     return _program(np.asarray(matrix, dtype=float), check_reachable(matrix, target, need), need)
 
 
