@@ -3,9 +3,10 @@ import json
 import numpy as np
 import pytest
 
-from sponge.check.benchmark import aggregate, markdown_table, placement
+from sponge.check.benchmark import BenchmarkSpec, aggregate, markdown_table, placement, run_benchmark
 from sponge.check.execute import execute
 from sponge.cli import main
+from sponge.exceptions import InputError
 from sponge.geometry.dishes import make_dish, place_dish
 from sponge.geometry.mesh_io import load_dish
 from sponge.model.simulated import SimulatedContact
@@ -131,6 +132,25 @@ def test_quick_benchmark_writes_table_and_resumes(capsys, tmp_path):
     assert (out / "results.json").read_bytes() == before
     assert main(["benchmark", "--quick", "--seed", "5", "--out", str(out)]) == 2  # other settings: refused
     assert (out / "results.json").read_bytes() == before
+
+
+def test_benchmark_workers_give_the_serial_rows_and_resume(tmp_path):
+    # The paper planner with the rigid footprint: no time limit anywhere, so the same plans in any process.
+    spec = BenchmarkSpec(dishes=("plate",), placements=2, planners=("paper",), models=("rigid",), target=0.5,
+                         points=512, n_sets=2)
+    serial = run_benchmark(spec, tmp_path / "serial", log=lambda text: None)
+    side_by_side = run_benchmark(spec, tmp_path / "workers", log=lambda text: None, workers=2)
+    assert [(r["placement"], r["waypoints"], r["coverage"]) for r in side_by_side] == [
+        (r["placement"], r["waypoints"], r["coverage"]) for r in serial]
+    assert serial[0]["coverage"] != serial[1]["coverage"]  # two placements, two different runs
+    saved = json.loads((tmp_path / "workers" / "results.json").read_text())["rows"]
+    assert sorted(r["placement"] for r in saved) == [0, 1]
+    before = (tmp_path / "workers" / "results.json").read_bytes()
+    assert run_benchmark(spec, tmp_path / "workers", log=lambda text: None, workers=2) == side_by_side
+    assert (tmp_path / "workers" / "results.json").read_bytes() == before  # nothing reran
+    with pytest.raises(InputError, match="--workers"):
+        run_benchmark(spec, tmp_path / "none", workers=0)
+    assert not (tmp_path / "none").exists()
 
 
 def test_aggregate_means_and_placements_are_seeded():

@@ -425,7 +425,7 @@ def cmd_benchmark(args) -> int:
                              local_model=args.local_model, confidence=args.confidence, slide=args.slide, strokes=args.strokes,
                              out_of_reach=args.out_of_reach, retries=args.retries, passes=args.passes,
                              repair=args.repair)
-    rows = run_benchmark(spec, args.out, log=(lambda text: None) if args.json else print)
+    rows = run_benchmark(spec, args.out, log=(lambda text: None) if args.json else print, workers=args.workers)
     outputs = save_outputs(rows, args.out)
     if args.json:
         print(json.dumps({"rows": rows, "table": outputs["table"], "out": args.out}))
@@ -613,6 +613,8 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--repair", action="store_true",
                    help="after every press, press at once where the presses so far really missed and no later "
                         "press is meant to reach")
+    b.add_argument("--workers", type=int, default=1,
+                   help="placements run side by side in this many processes, one thread each (default 1)")
     b.add_argument("--quick", action="store_true", help="a small version (one plate placement) for tests")
     b.add_argument("--out", required=True, help="folder for results.json, table.md and the plot (resumes)")
     b.add_argument("--json", action="store_true", help="print one JSON object")

@@ -121,8 +121,14 @@ def _model(name: str, dish: Dish, learned: dict):
     return SimulatedContact(dish)
 
 
-def run_benchmark(spec: BenchmarkSpec, out: str | Path, log=print) -> list[dict]:
-    """Run (or resume) the benchmark into ``out/results.json``; returns all rows."""
+def run_benchmark(spec: BenchmarkSpec, out: str | Path, log=print, workers: int = 1) -> list[dict]:
+    """Run (or resume) the benchmark into ``out/results.json``; returns all rows.
+
+    With ``workers`` > 1 the placements run side by side in that many processes (one thread each),
+    each row saved as soon as its placement is done; the rows are returned in the serial order.
+    """
+    if workers < 1:
+        raise InputError(f"--workers must be at least 1, got {workers}")
     dishes = [resolve_dish(d, spec.up_axis) for d in spec.dishes]
     learned = _learned_models(spec)
     out = Path(out)
@@ -141,46 +147,91 @@ def run_benchmark(spec: BenchmarkSpec, out: str | Path, log=print) -> list[dict]
             raise InputError(f"{results_path} was made with other settings; use another --out or delete it")
         rows = saved["rows"]
     done = {(r["dish"], r["placement"], r["model"], r["planner"]) for r in rows}
+    jobs = []
     for dish_name, base in zip(spec.dishes, dishes):
         for k in range(spec.placements):
-            yaw, shift = placement(spec.seed, dish_name, k)
             todo = [(m, p) for m in spec.models for p in spec.planners
                     if (base.name, k, m, p) not in done and not (m == "oracle" and p == "paper")]
-            if not todo:
-                continue
-            dish = place_dish(base, yaw, shift)
-            cloud = capture(dish, spec.points)
-            models = {name: _model(name, dish, learned) for name in {m for m, _ in todo}}
-            for model_name, planner in todo:
-                model = models[model_name]
-                settings = PlanSettings(planner=planner, target=spec.target, n_sets=spec.n_sets, seed=spec.seed + k,
-                                        centres=spec.oracle_centres if model_name == "oracle" else spec.centres,
-                                        confidence=None if model_name in ("rigid", "oracle") else spec.confidence,
-                                        fill_gaps=model_name != "oracle",
-                                        strokes=spec.strokes and planner != "paper" and model_name != "oracle",
-                                        out_of_reach=spec.out_of_reach)
-                plan = plan_coverage(cloud, model, settings)
-                wiped = wipe_in_passes(dish, cloud, plan.indices, plan.yaws, replanner(cloud, model, settings),
-                                       spec.target, spec.passes, slide=spec.slide or spec.strokes,
-                                       retries=spec.retries,
-                                       repair=repairer(cloud, model, settings) if spec.repair else None)
-                run = wiped.execution
-                row = dict(dish=base.name, placement=k, model=model_name, planner=planner, waypoints=len(run.contact),
-                           lower_bound=plan.lower_bound, predicted_coverage=round(plan.coverage, 5),
-                           coverage=round(run.coverage, 5), failed_presses=int((~run.converged).sum()),
-                           retried_presses=int((run.retries > 0).sum()),
-                           path_length_m=round(wiped.planned_path, 4), plan_time_s=plan.timings["total"],
-                           execute_time_s=round(run.wall_time, 2),
-                           target_used="max" if plan.target_used is None else round(plan.target_used, 5),
-                           passes=wiped.passes, first_pass_coverage=round(wiped.coverage_after[0], 5),
-                           first_pass_waypoints=int((wiped.pass_of == 0).sum()),
-                           first_pass_path_m=round(path_length(cloud.points, wiped.indices[wiped.pass_of == 0]), 4),
-                           repair_presses=int(run.repaired.sum()))
-                rows.append(row)
-                write_json(results_path, {"spec": spec.key(), "rows": rows,
-                                          "updated": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())})
-                log(_row_text(row))
+            if todo:
+                jobs.append((dish_name, base, k, todo))
+
+    def keep(row):
+        rows.append(row)
+        write_json(results_path, {"spec": spec.key(), "rows": rows,
+                                  "updated": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())})
+        log(_row_text(row))
+
+    if workers == 1 or len(jobs) <= 1:
+        for dish_name, base, k, todo in jobs:
+            _run_placement(spec, dish_name, base, k, todo, learned, keep)
+    else:
+        _run_side_by_side(spec, jobs, workers, keep)
+    order = {name: n for n, name in enumerate(d.name for d in dishes)}
+    return sorted(rows, key=lambda r: (order.get(r["dish"], len(order)), r["placement"],
+                                       MODELS.index(r["model"]), PLANNERS.index(r["planner"])))
+
+
+def _run_placement(spec: BenchmarkSpec, dish_name: str, base: Dish, k: int, todo, learned: dict, keep) -> None:
+    """Plan and execute placement ``k`` of a dish with every (model, planner) in ``todo``; ``keep(row)`` each."""
+    yaw, shift = placement(spec.seed, dish_name, k)
+    dish = place_dish(base, yaw, shift)
+    cloud = capture(dish, spec.points)
+    models = {name: _model(name, dish, learned) for name in {m for m, _ in todo}}
+    for model_name, planner in todo:
+        model = models[model_name]
+        settings = PlanSettings(planner=planner, target=spec.target, n_sets=spec.n_sets, seed=spec.seed + k,
+                                centres=spec.oracle_centres if model_name == "oracle" else spec.centres,
+                                confidence=None if model_name in ("rigid", "oracle") else spec.confidence,
+                                fill_gaps=model_name != "oracle",
+                                strokes=spec.strokes and planner != "paper" and model_name != "oracle",
+                                out_of_reach=spec.out_of_reach)
+        plan = plan_coverage(cloud, model, settings)
+        wiped = wipe_in_passes(dish, cloud, plan.indices, plan.yaws, replanner(cloud, model, settings),
+                               spec.target, spec.passes, slide=spec.slide or spec.strokes,
+                               retries=spec.retries,
+                               repair=repairer(cloud, model, settings) if spec.repair else None)
+        run = wiped.execution
+        keep(dict(dish=base.name, placement=k, model=model_name, planner=planner, waypoints=len(run.contact),
+                  lower_bound=plan.lower_bound, predicted_coverage=round(plan.coverage, 5),
+                  coverage=round(run.coverage, 5), failed_presses=int((~run.converged).sum()),
+                  retried_presses=int((run.retries > 0).sum()),
+                  path_length_m=round(wiped.planned_path, 4), plan_time_s=plan.timings["total"],
+                  execute_time_s=round(run.wall_time, 2),
+                  target_used="max" if plan.target_used is None else round(plan.target_used, 5),
+                  passes=wiped.passes, first_pass_coverage=round(wiped.coverage_after[0], 5),
+                  first_pass_waypoints=int((wiped.pass_of == 0).sum()),
+                  first_pass_path_m=round(path_length(cloud.points, wiped.indices[wiped.pass_of == 0]), 4),
+                  repair_presses=int(run.repaired.sum())))
+
+
+_WORKER_MODELS: dict = {}
+
+
+def _placement_rows(spec: BenchmarkSpec, dish_name: str, k: int, todo) -> list[dict]:
+    """``_run_placement`` in a worker process: the dish and the learned models loaded there (once each)."""
+    import torch
+
+    torch.set_num_threads(1)  # the workers share the cores
+    if spec not in _WORKER_MODELS:
+        _WORKER_MODELS.clear()
+        _WORKER_MODELS[spec] = _learned_models(spec)
+    rows: list[dict] = []
+    _run_placement(spec, dish_name, resolve_dish(dish_name, spec.up_axis), k, todo, _WORKER_MODELS[spec], rows.append)
     return rows
+
+
+def _run_side_by_side(spec: BenchmarkSpec, jobs, workers: int, keep) -> None:
+    import concurrent.futures as futures
+    import multiprocessing as mp
+
+    pool = futures.ProcessPoolExecutor(min(workers, len(jobs)), mp_context=mp.get_context("spawn"))
+    try:
+        pending = [pool.submit(_placement_rows, spec, dish_name, k, todo) for dish_name, _, k, todo in jobs]
+        for finished in futures.as_completed(pending):
+            for row in finished.result():
+                keep(row)
+    finally:  # on an error or Ctrl-C the rows kept so far stay saved; placements not started are dropped
+        pool.shutdown(wait=False, cancel_futures=True)
 
 
 def _row_text(r: dict) -> str:
