@@ -196,6 +196,7 @@ def test_sliding_between_two_presses_wipes_the_band_between_them():
     (["--models", "paper"], "--paper-model"),
     (["--models", "local", "--local-model", "no/such/folder", "--placements", "1"], "not a model folder"),
     (["--placements", "0"], "at least 1"),
+    (["--workers", "0"], "--workers must be at least 1"),
     (["--dishes", "teapot"], "unknown dish"),
 ])
 def test_benchmark_bad_input_is_one_line_and_exit_2(capsys, tmp_path, args, needle):
