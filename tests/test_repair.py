@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from sponge.check.execute import execute
-from sponge.check.repair import Repairer, _cheapest_insertions, repairer
+from sponge.check.repair import Repairer, _cheapest_insertions
 from sponge.geometry.dishes import make_dish
 from sponge.model.base import ContactModel
 from sponge.model.measured import press_key
@@ -82,27 +82,3 @@ def test_repair_presses_where_an_overconfident_plan_missed(plate_cloud):
     assert run.coverage > planned_only.mean() + 0.02
     # Each repair is centred on a point the plan expected to clean (and found dirty when it was added).
     assert plan.maps.any(axis=0)[run.indices[run.repaired]].all()
-
-
-def test_a_later_pass_does_not_repair_again_what_earlier_repairs_missed(plate_cloud):
-    model = RigidFootprint()
-    settings = PlanSettings(planner="greedy", centres=48, target=0.9)
-    plan = plan_coverage(plate_cloud, model, settings)
-    k = _failed_press(plan)
-    remaining = [(int(i), float(y)) for i, y in zip(np.delete(plan.indices, k), np.delete(plan.yaws, k))]
-    nothing = np.zeros(len(plate_cloud), bool)
-    made = (plan.indices[[k]], plan.yaws[[k]], nothing[None])
-    for_each_pass = repairer(plate_cloud, model, settings)
-    first = for_each_pass(plan.indices, plan.yaws, None)
-    presses = first(made, nothing, remaining)
-    while presses:  # every repair touches nothing, until no missed point is left to aim at
-        made = tuple(np.concatenate([a, b]) for a, b in
-                     zip(made, (np.array([p[1] for p in presses]), np.array([p[2] for p in presses]),
-                                np.zeros((len(presses), len(plate_cloud)), bool))))
-        presses = first(made, nothing, remaining)
-    assert first.added > 0
-    # The next pass's plan is the same presses again: its repairer knows the points are spent.
-    second = for_each_pass(plan.indices, plan.yaws, made)
-    assert second(made, nothing, remaining) == []
-    # A repairer of another run starts afresh.
-    assert Repairer(plate_cloud, model, plan.indices, plan.yaws, made_before=made)(made, nothing, remaining) != []

@@ -30,14 +30,11 @@ class Repairer:
         per_press: At most this many presses added after any one press.
         attempts: A missed point is aimed at by at most this many added presses.
         made_before: Presses of earlier passes (indices, yaws, maps), known by what they touched.
-        aimed: (N,) int repair presses aimed at each point so far, shared by the passes of one run
-            (None: this pass's own count), so that a point repaired ``attempts`` times in one pass is
-            not repaired again in the next.
     """
 
     def __init__(self, cloud: PointCloud, model: ContactModel, indices, yaws, sponge: SpongeSpec = SpongeSpec(),
                  spec: PressSpec = PressSpec(), yaws_deg=DEFAULT_YAWS_DEG, min_points: int = 3, per_press: int = 2,
-                 attempts: int = 2, made_before=None, aimed: np.ndarray | None = None):
+                 attempts: int = 2, made_before=None):
         self.cloud, self.model, self.sponge, self.spec, self.yaws_deg = cloud, model, sponge, spec, yaws_deg
         self.min_points, self.per_press, self.attempts = min_points, per_press, attempts
         self.made_before = made_before
@@ -45,7 +42,7 @@ class Repairer:
         maps = model.predict_maps(cloud, indices, yaws) if len(indices) else np.zeros((0, len(cloud)), bool)
         self._predicted = {press_key(i, y): m for i, y, m in zip(indices, yaws, maps)}
         self.expected = maps.any(axis=0)
-        self._aimed = np.zeros(len(cloud), dtype=int) if aimed is None else aimed
+        self._aimed = np.zeros(len(cloud), dtype=int)
         self.added = 0
 
     def __call__(self, made, clean: np.ndarray, remaining) -> list[tuple[int, int, float]]:
@@ -102,15 +99,9 @@ def _cheapest_insertions(points: np.ndarray, here: int, remaining: list[int], pr
 
 def repairer(cloud: PointCloud, model: ContactModel, settings, sponge: SpongeSpec = SpongeSpec(),
              spec: PressSpec = PressSpec()):
-    """``repair(indices, yaws, made_before) -> Repairer`` for ``wipe_in_passes``, with a plan's settings.
-
-    The passes share one count of the repairs aimed at each point: a point two repairs missed in the
-    first pass is one the model cannot place, and repairing it again in the second pass rarely paid
-    (YCB bowl: 6-8 repairs there cleaned 4-19 points for 0.27 m a run; NOTES.md).
-    """
-    aimed = np.zeros(len(cloud), dtype=int)
+    """``repair(indices, yaws, made_before) -> Repairer`` for ``wipe_in_passes``, with a plan's settings."""
     return lambda indices, yaws, made_before: Repairer(cloud, model, indices, yaws, sponge, spec, settings.yaws_deg,
-                                                       made_before=made_before, aimed=aimed)
+                                                       made_before=made_before)
 
 
 def _together(before, made):
