@@ -100,34 +100,6 @@ def test_execute_with_repair_keeps_the_plan_and_marks_what_it_added(capsys, tmp_
     assert summary["coverage"] >= summary["press_coverage"]
 
 
-def test_execute_adapt_says_what_the_first_presses_showed_and_follows_it(capsys, tmp_path):
-    out = tmp_path / "plan"
-    assert main(["plan", "--dish", "plate", "--points", "1024", "--centres", "24", "--model", "rigid",
-                 "--planner", "greedy", "--target", "0.6", "--out", str(out)]) == 0
-    record = json.loads((out / "plan.json").read_text())
-    record["waypoints"] = record["waypoints"][:3]  # shorter than the probe: the check decides after the last
-    (out / "short.json").write_text(json.dumps(record))
-    capsys.readouterr()
-    assert main(["execute", "--plan", str(out / "short.json"), "--adapt", "--json"]) == 0
-    summary = json.loads(capsys.readouterr().out)
-    adapted, waypoints = summary["adapted"], summary["per_waypoint"]
-    assert 0.0 <= adapted["missed_after_probe"] <= 1.0
-    assert adapted["switched"] == (adapted["missed_after_probe"] > 0.07)
-    planned = [w["cloud_index"] for w in record["waypoints"]]
-    pressed = [w["cloud_index"] for w in waypoints if not w["repair"]]
-    if adapted["switched"]:  # the three as planned, then a new course and no repairs
-        assert pressed[:3] == planned and len(pressed) > 3 and summary["repair_presses"] == 0
-    else:
-        assert pressed == planned
-    # A plan made at a confidence is not what the check watches.
-    assert main(["plan", "--dish", "plate", "--points", "1024", "--centres", "24", "--planner", "greedy",
-                 "--target", "0.6", "--confidence", "0.9", "--out", str(tmp_path / "confident")]) == 0
-    capsys.readouterr()
-    assert main(["execute", "--plan", str(tmp_path / "confident" / "plan.json"), "--adapt"]) == 2
-    err = capsys.readouterr().err
-    assert "--adapt" in err and "--confidence" in err and len(err.strip().splitlines()) == 1
-
-
 def test_execute_refuses_what_it_cannot_run(capsys, tmp_path):
     cloud = capture(make_dish("plate"), 1024)
     np.save(tmp_path / "scan.npy", np.c_[cloud.points, cloud.normals])

@@ -357,13 +357,12 @@ def cmd_execute(args) -> int:
 
     record = read_plan(args.plan)
     slide = args.slide or bool(record["settings"].get("strokes"))  # a stroke plan counts on its slides
-    if args.passes > 1 or args.repair or args.adapt:
+    if args.passes > 1 or args.repair:
         from sponge.check.passes import wipe_record
         from sponge.sim.sponge_body import SpongeSpec
 
         model = resolve_model(record["model"]["path"], SpongeSpec.from_dict(record["sponge"]))
-        wiped = wipe_record(record, model, args.passes, slide=slide, retries=args.retries, repair=args.repair,
-                            adapt=args.adapt)
+        wiped = wipe_record(record, model, args.passes, slide=slide, retries=args.retries, repair=args.repair)
         result, summary = wiped.execution, wiped.summary()
     else:
         result = execute_record(record, slide=slide, retries=args.retries)
@@ -396,11 +395,6 @@ def cmd_execute(args) -> int:
         print(f"  {summary['passes']} pass(es) of {', '.join(map(str, summary['waypoints_per_pass']))} presses, "
               f"coverage after each {', '.join(f'{c:.2%}' for c in summary['coverage_after_pass'])}; planned "
               f"path {summary['planned_path_length_m']:.3f} m")
-    if "adapted" in summary:
-        adapted = summary["adapted"]
-        print(f"  after the first presses {adapted['missed_after_probe']:.1%} of what they were predicted to clean "
-              "was still dirty: " + ("the rest planned again at confidence 0.9" if adapted["switched"]
-                                     else "the plan kept, repaired on the way"))
     for w in summary["per_waypoint"]:
         state = "ok" if w["converged"] else f"FAILED: {w['failure']}"
         if w["retries"]:
@@ -591,10 +585,6 @@ def build_parser() -> argparse.ArgumentParser:
     x.add_argument("--repair", action="store_true",
                    help="after every press, press at once where the presses so far really missed and no later "
                         "press is meant to reach (with the plan's model)")
-    x.add_argument("--adapt", action="store_true",
-                   help="for a plan made at the model's threshold: after 8 presses repair on the way (as "
-                        "--repair), or, where they left over 7%% of what they were predicted to clean dirty, "
-                        "plan the rest at confidence 0.9")
     x.add_argument("--json", action="store_true", help="print one JSON object")
     x.add_argument("--png", help="write a picture of the measured coverage here")
     x.set_defaults(func=cmd_execute)

@@ -39,15 +39,12 @@ class PassesRun:
         coverage_after: Measured coverage after each pass.
         planned_path: The path through the presses in the order pressed, from the plan's start: the
             plans' paths joined end to start, with any presses added on the way (m).
-        adapted: With ``wipe_record(adapt=True)``: the share of what the first presses were predicted
-            to clean that they left dirty, and whether the rest was planned again at the confidence.
     """
 
     execution: Execution
     pass_of: np.ndarray
     coverage_after: list[float]
     planned_path: float
-    adapted: dict | None = None
 
     @property
     def indices(self) -> np.ndarray:
@@ -65,8 +62,7 @@ class PassesRun:
         return {**summary, "passes": self.passes,
                 "coverage_after_pass": [round(c, 6) for c in self.coverage_after],
                 "waypoints_per_pass": np.bincount(self.pass_of, minlength=self.passes).tolist(),
-                "planned_path_length_m": round(self.planned_path, 5),
-                **({"adapted": self.adapted} if self.adapted is not None else {})}
+                "planned_path_length_m": round(self.planned_path, 5)}
 
 
 def later_pass_settings(settings: PlanSettings) -> PlanSettings:
@@ -136,13 +132,8 @@ def wipe_in_passes(dish: Dish, cloud: PointCloud, indices, yaws, replan, target:
 
 
 def wipe_record(record: dict, model: ContactModel, passes: int, slide: bool = False, retries: int = 0,
-                repair: bool = False, adapt: bool = False) -> PassesRun:
-    """``wipe_in_passes`` for a loaded plan file, replanned (and repaired) with its own settings and ``model``.
-
-    ``adapt``: the first pass is watched by ``check/adaptive.py``'s ``TrustCheck`` (the plan must have
-    been made at the model's threshold); what it found is in the run's ``adapted``.
-    """
-    from sponge.check.adaptive import AdaptiveRepair
+                repair: bool = False) -> PassesRun:
+    """``wipe_in_passes`` for a loaded plan file, replanned (and repaired) with its own settings and ``model``."""
     from sponge.check.execute import dish_for_plan, with_start_lead
     from sponge.plan.plan_file import cloud_from_record, presses_from_record, settings_from_record
 
@@ -152,17 +143,10 @@ def wipe_record(record: dict, model: ContactModel, passes: int, slide: bool = Fa
     settings = settings_from_record(record)
     sponge, spec = SpongeSpec.from_dict(record["sponge"]), PressSpec(**record["press"])
     start = record.get("start")
-    if adapt and settings.confidence is not None:
-        raise InputError("--adapt watches a plan made at the model's threshold; this one was made with "
-                         f"--confidence {settings.confidence}: plan again without it")
-    hooks = (AdaptiveRepair(cloud, model, settings, sponge, spec) if adapt
-             else repairer(cloud, model, settings, sponge, spec) if repair else None)
     run = wipe_in_passes(dish, cloud, indices, yaws, replanner(cloud, model, settings, sponge, spec),
-                         settings.target, passes, slide, retries, sponge, spec, start, hooks)
-    adapted = None
-    if adapt and hooks.check is not None and hooks.check.missed is not None:
-        adapted = {"missed_after_probe": round(hooks.check.missed, 5), "switched": hooks.switched}
-    return dataclasses.replace(run, execution=with_start_lead(run.execution, cloud, indices, start), adapted=adapted)
+                         settings.target, passes, slide, retries, sponge, spec, start,
+                         repairer(cloud, model, settings, sponge, spec) if repair else None)
+    return dataclasses.replace(run, execution=with_start_lead(run.execution, cloud, indices, start))
 
 
 def _made(runs: list[Execution]):
