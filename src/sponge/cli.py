@@ -424,7 +424,7 @@ def cmd_benchmark(args) -> int:
                              centres=args.centres, seed=args.seed, paper_model=args.paper_model,
                              local_model=args.local_model, confidence=args.confidence, slide=args.slide, strokes=args.strokes,
                              out_of_reach=args.out_of_reach, retries=args.retries, passes=args.passes,
-                             repair=args.repair, adapt=args.adapt)
+                             repair=args.repair)
     rows = run_benchmark(spec, args.out, log=(lambda text: None) if args.json else print, workers=args.workers)
     outputs = save_outputs(rows, args.out)
     if args.json:
@@ -613,10 +613,6 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--repair", action="store_true",
                    help="after every press, press at once where the presses so far really missed and no later "
                         "press is meant to reach")
-    b.add_argument("--adapt", action="store_true",
-                   help="plan at the model's threshold; after 8 presses repair on the way, or, where they left "
-                        "over 7%% of what they were predicted to clean dirty, plan the rest at --confidence "
-                        "(default 0.9)")
     b.add_argument("--workers", type=int, default=1,
                    help="placements run side by side in this many processes, one thread each (default 1)")
     b.add_argument("--quick", action="store_true", help="a small version (one plate placement) for tests")

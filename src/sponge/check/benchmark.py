@@ -15,7 +15,6 @@ from pathlib import Path
 
 import numpy as np
 
-from sponge.check.adaptive import SWITCH_CONFIDENCE, AdaptiveRepair
 from sponge.check.passes import MAX_PASSES, replanner, wipe_in_passes
 from sponge.check.repair import repairer
 from sponge.exceptions import InputError
@@ -54,9 +53,6 @@ class BenchmarkSpec:
             (``check/passes.py``); 1: the plan executed open loop, as in the paper.
         repair: After every press, press at once where the plan's presses so far really missed and
             no later press is meant to reach (``check/repair.py``).
-        adapt: Plan at the model's threshold, and after the first presses either repair (as ``repair``)
-            or, where they missed too much of what they were predicted to clean, plan the rest at
-            ``confidence`` (0.9 when not given; ``check/adaptive.py``).
     """
 
     dishes: tuple[str, ...] = ("bowl", "plate", "pan", "square")
@@ -79,7 +75,6 @@ class BenchmarkSpec:
     retries: int = 0
     passes: int = 1
     repair: bool = False
-    adapt: bool = False
 
     def __post_init__(self):
         for p in self.planners:
@@ -190,19 +185,12 @@ def _run_placement(spec: BenchmarkSpec, dish_name: str, base: Dish, k: int, todo
                                 fill_gaps=model_name != "oracle",
                                 strokes=spec.strokes and planner != "paper" and model_name != "oracle",
                                 out_of_reach=spec.out_of_reach)
-        repair = repairer(cloud, model, settings) if spec.repair else None
-        if spec.adapt:
-            switch_to = settings.confidence or SWITCH_CONFIDENCE
-            settings = dataclasses.replace(settings, confidence=None)
-            repair = AdaptiveRepair(cloud, model, settings, confidence=switch_to)
         plan = plan_coverage(cloud, model, settings)
         wiped = wipe_in_passes(dish, cloud, plan.indices, plan.yaws, replanner(cloud, model, settings),
                                spec.target, spec.passes, slide=spec.slide or spec.strokes,
-                               retries=spec.retries, repair=repair)
+                               retries=spec.retries,
+                               repair=repairer(cloud, model, settings) if spec.repair else None)
         run = wiped.execution
-        adapted = {}
-        if spec.adapt and repair.check is not None and repair.check.missed is not None:
-            adapted = dict(switched=repair.switched, missed_after_probe=round(repair.check.missed, 4))
         keep(dict(dish=base.name, placement=k, model=model_name, planner=planner, waypoints=len(run.contact),
                   lower_bound=plan.lower_bound, predicted_coverage=round(plan.coverage, 5),
                   coverage=round(run.coverage, 5), failed_presses=int((~run.converged).sum()),
@@ -213,7 +201,7 @@ def _run_placement(spec: BenchmarkSpec, dish_name: str, base: Dish, k: int, todo
                   passes=wiped.passes, first_pass_coverage=round(wiped.coverage_after[0], 5),
                   first_pass_waypoints=int((wiped.pass_of == 0).sum()),
                   first_pass_path_m=round(path_length(cloud.points, wiped.indices[wiped.pass_of == 0]), 4),
-                  repair_presses=int(run.repaired.sum()), **adapted))
+                  repair_presses=int(run.repaired.sum())))
 
 
 _WORKER_MODELS: dict = {}
@@ -275,7 +263,6 @@ def aggregate(rows: list[dict]) -> list[dict]:
             reachable_only=sum(m["target_used"] == "max" for m in members),
             wiped_again=sum(m.get("passes", 1) > 1 for m in members),  # rows from before passes: one pass
             repair_presses=statistics.mean(m.get("repair_presses", 0) for m in members),  # before --repair: 0
-            switched=sum(m.get("switched", False) for m in members),
             first_pass_coverage=statistics.mean(m.get("first_pass_coverage", m["coverage"]) for m in members)))
     return table
 
@@ -290,8 +277,6 @@ def markdown_table(table: list[dict]) -> str:
         if e["wiped_again"]:
             notes.append(f"{e['wiped_again']} run(s) wiped in more than one pass; after the first "
                          f"{e['first_pass_coverage'] * 100:.2f}%")
-        if e["switched"]:
-            notes.append(f"{e['switched']} run(s) planned again at the confidence after the first presses (--adapt)")
         if e["repair_presses"]:
             notes.append(f"{e['repair_presses']:.1f} of the waypoints added on the way (--repair)")
         note = "; ".join(notes)

@@ -96,13 +96,6 @@ def dish_for_plan(record: dict) -> Dish:
     return dish_from_source(source)
 
 
-@dataclasses.dataclass(frozen=True)
-class NewCourse:
-    """A ``repair`` hook's answer that replaces the presses still to come (``check/adaptive.py``)."""
-
-    presses: list[tuple[int, float]]
-
-
 # A press that fails is tried again turned by these (degrees), in order: on the YCB plate's crease the
 # force of 4 timed-out presses settled at +45 or -45 degrees in 3 cases, the same press turned 90
 # degrees in none (NOTES.md).
@@ -122,8 +115,7 @@ def execute(dish: Dish, cloud: PointCloud, indices, yaws, sponge: SpongeSpec = S
     ``repair(made, clean, remaining) -> [(position, index, yaw), ...]`` is asked after every press
     (``made``: the presses so far as (indices, yaws, contact maps), ``clean``: (N,) bool touched so
     far, ``remaining``: the (index, yaw) pairs still to press) for presses to add, each before
-    ``remaining[position]`` (``len(remaining)``: at the end; ``check/repair.py``), or for a
-    ``NewCourse``: the presses to make instead of ``remaining``.
+    ``remaining[position]`` (``len(remaining)``: at the end; ``check/repair.py``).
     """
     if not 0 <= retries <= len(RETRY_TURNS_DEG):
         raise InputError(f"--retries must be 0..{len(RETRY_TURNS_DEG)} (turns of "
@@ -166,11 +158,8 @@ def execute(dish: Dish, cloud: PointCloud, indices, yaws, sponge: SpongeSpec = S
         k += 1
         if repair is not None:
             made = (np.array([q[0] for q in queue[:k]]), np.array(used_yaws), np.array(contact))
-            answer = repair(made, clean, [q[:2] for q in queue[k:]])
-            if isinstance(answer, NewCourse):
-                queue[k:] = [(int(i), float(y), False) for i, y in answer.presses]
-                continue
-            for shift, (position, i, y) in enumerate(sorted(answer, key=lambda a: a[0])):
+            added = sorted(repair(made, clean, [q[:2] for q in queue[k:]]), key=lambda a: a[0])
+            for shift, (position, i, y) in enumerate(added):
                 queue.insert(k + position + shift, (int(i), float(y), True))
     count = len(queue)
     shape = (count, len(cloud))
