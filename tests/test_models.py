@@ -12,7 +12,7 @@ from sponge.data.generate import GenerateConfig, generate
 from sponge.data.jobs import TRAIN, parse_dish_spec
 from sponge.model.base import contact_metrics
 from sponge.model.evaluate import yaw_after_transform
-from sponge.model.heightmap import bilinear_upsample
+from sponge.model.heightmap import bilinear_upsample, canonical_mirror, patch_batch
 from sponge.model.nets import LearnedContact, NetConfig, build_net, load_model
 from sponge.model.rigid import RigidFootprint
 from sponge.model.train import contact_kept_subsample, mirrored, train
@@ -54,8 +54,8 @@ def test_yaw_after_transform_names_the_same_placement():
         assert abs(x_before @ x_after) == pytest.approx(1.0, abs=1e-9)  # same axis, maybe flipped
 
 
-def _random_model(arch, backbone="heightmap"):
-    config = NetConfig(arch=arch, backbone=backbone)
+def _random_model(arch, backbone="heightmap", symmetry="average"):
+    config = NetConfig(arch=arch, backbone=backbone, symmetry=symmetry)
     return LearnedContact(build_net(config, seed=1), config, bf16=False)  # float32 for the 1e-4 tests
 
 
@@ -83,8 +83,9 @@ def test_inference_net_gives_the_trained_nets_maps(bowl_cloud):
                           atol=1e-5)
 
 
-@pytest.mark.parametrize("backbone", ["heightmap", "pointnet"])
-def test_local_model_is_pose_invariant_and_paper_model_is_not(bowl, bowl_cloud, backbone):
+@pytest.mark.parametrize("backbone, symmetry", [("heightmap", "average"), ("heightmap", "canonical"),
+                                               ("pointnet", "average")])
+def test_local_model_is_pose_invariant_and_paper_model_is_not(bowl, bowl_cloud, backbone, symmetry):
     rng = np.random.default_rng(2)
     indices = rng.integers(0, len(bowl_cloud), 6)
     yaws = rng.uniform(-1.5, 1.5, 6)
@@ -94,7 +95,7 @@ def test_local_model_is_pose_invariant_and_paper_model_is_not(bowl, bowl_cloud, 
     moved = PointCloud(bowl_cloud.points @ rotation.T + shift, bowl_cloud.normals @ rotation.T,
                        bowl_cloud.camera_position + shift, bowl_cloud.point_area)
     moved_yaws = [yaw_after_transform(bowl_cloud.normals[i], y, rotation) for i, y in zip(indices, yaws)]
-    local = _random_model("local", backbone)
+    local = _random_model("local", backbone, symmetry)
     a, b = local.predict(bowl_cloud, indices, yaws), local.predict(moved, indices, moved_yaws)
     local_change = np.abs(a - b).max()
     assert a.shape == (6, len(bowl_cloud)) and local_change < 1e-4  # float32 rounding only
@@ -105,6 +106,23 @@ def test_local_model_is_pose_invariant_and_paper_model_is_not(bowl, bowl_cloud, 
     paper = _random_model("paper")
     paper_change = np.abs(paper.predict(bowl_cloud, indices, yaws) - paper.predict(moved, indices, moved_yaws)).max()
     assert paper_change > 10 * local_change + 1e-5
+
+
+def test_canonical_height_map_sees_every_mirror_image_of_a_patch_alike(bowl_cloud):
+    rng = np.random.default_rng(6)
+    indices, yaws = rng.integers(0, len(bowl_cloud), 8), rng.uniform(-1.5, 1.5, 8)
+    feats, mask, _ = patch_batch(bowl_cloud.points, bowl_cloud.normals, indices, yaws, 0.0825)
+    feats, mask = torch.from_numpy(feats), torch.from_numpy(mask)
+    canonical, average = _random_model("local", symmetry="canonical"), _random_model("local")
+    with torch.no_grad():
+        logits = canonical.net(feats, mask)
+        mirrored_x = feats.clone()
+        mirrored_x[..., [0, 3]] *= -1  # the patch mirrored along the sponge's short side
+        assert torch.equal(canonical.net(mirrored_x, mask), logits)
+        # Averaging over the half turn alone does not make a net blind to a mirror.
+        assert (average.net(mirrored_x, mask) - average.net(feats, mask)).abs().max() > 1e-3
+    moments = (canonical_mirror(mirrored_x, mask)[..., :2] * (feats[..., 2] * mask)[..., None]).sum(1)
+    assert (moments >= 0).all()
 
 
 @pytest.fixture(scope="module")

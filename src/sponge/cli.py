@@ -147,6 +147,7 @@ def cmd_dataset_info(args) -> int:
 
 
 def cmd_train(args) -> int:
+    from sponge.model.heightmap import SYMMETRIES
     from sponge.model.nets import ARCHS, BACKBONES
     from sponge.model.train import train
 
@@ -154,11 +155,13 @@ def cmd_train(args) -> int:
         raise SpongeError(f"unknown --arch {args.arch!r}; use one of {', '.join(ARCHS)}")
     if args.backbone not in BACKBONES:
         raise SpongeError(f"unknown --backbone {args.backbone!r}; use one of {', '.join(BACKBONES)}")
+    if args.symmetry not in SYMMETRIES:
+        raise SpongeError(f"unknown --symmetry {args.symmetry!r}; use one of {', '.join(SYMMETRIES)}")
     if args.epochs < 1 or args.batch < 1:
         raise SpongeError("--epochs and --batch must be at least 1")
     train(args.data, arch=args.arch, out=args.out, epochs=args.epochs, batch=args.batch, lr=args.lr,
           patience=args.patience, seed=args.seed, max_minutes=args.max_minutes, command=["sponge", *sys.argv[1:]],
-          init=args.init, backbone=args.backbone)
+          init=args.init, backbone=args.backbone, symmetry=args.symmetry)
     return 0
 
 
@@ -517,6 +520,9 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--arch", default="local", help="local (our model) or paper (the paper's PointNet)")
     t.add_argument("--backbone", default="heightmap",
                    help="local model's network: heightmap (U-Net on the patch's height map) or pointnet")
+    t.add_argument("--symmetry", default="average",
+                   help="height map: average (U-Net on the patch and on it half turned) or canonical "
+                        "(once, on the patch mirrored into a canonical image: half the work)")
     t.add_argument("--out", required=True, help="folder for model.pt and card.json")
     t.add_argument("--epochs", type=int, default=60)
     t.add_argument("--batch", type=int, default=32)

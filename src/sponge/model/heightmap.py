@@ -11,8 +11,15 @@ A PointNet sees the patch as a set and has to learn neighbourhoods from coordina
 get them for free, which is what lifts the fit (``BENCHMARKS.md``), at a fraction of the PointNet's
 multiply-adds per map.
 
-The sponge is symmetric under a half turn about its normal; the U-Net sees the patch both ways and
-the head reads only half-turn invariant combinations, so the prediction is exactly invariant to it.
+The sponge is symmetric under a half turn about its normal, and under mirroring along either of its
+sides. Two ways to make the prediction exactly invariant (``symmetry``):
+
+- ``average``: the U-Net sees the patch both ways (as is and half turned) and every point averages
+  what the two feature maps say at its place; the head reads only half-turn invariant combinations.
+- ``canonical``: the patch is first mirrored into the one of its four mirror images whose first
+  height moments along x and y are not negative, and the U-Net runs once, on that: half the work
+  per map, and invariant to the mirrors too.
+
 Only points within the sponge's reach are scored (``REACH``); the rest of the patch is context.
 """
 
@@ -33,6 +40,7 @@ POINT_FEATURES = 13
 # in the reference dataset lies within |x| < 6.3 cm, |y| < 5.2 cm, -0.7 cm < z (the sponge is 11.2 x
 # 7.8 cm and bends about 1.2 cm beyond it); the box leaves 5-6 mm more.
 REACH = (0.068, 0.058, -0.015)
+SYMMETRIES = ("average", "canonical")
 
 
 def local_patch(points, normals, index: int, yaw: float, half_width: float):
@@ -63,6 +71,22 @@ def patch_batch(cloud_points, cloud_normals, indices, yaws, half_width: float):
     mask = np.zeros(feats.shape[:2], bool)
     mask[rows, slots] = True
     return feats, mask, np.split(cols, np.cumsum(counts)[:-1])
+
+
+def canonical_mirror(features: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    """Each patch mirrored so that its first height moments along x and along y are not negative.
+
+    Mirroring along x flips the sign of sum(x * z) and leaves sum(y * z) alone (and the other way
+    round), so all four mirror images of a patch (half turn included) map to the same canonical one
+    (a zero moment keeps its side as is). Near a zero moment a small change of the patch can flip
+    the choice; training sees patches on both sides of that line.
+    """
+    z = features[..., 2] * mask
+    moments = (features[..., :2] * z[..., None]).sum(dim=1)  # (B, 2)
+    signs = torch.where(moments < 0, -1.0, 1.0).to(features.dtype)
+    ones = torch.ones_like(signs[:, :1])
+    flip = torch.cat([signs, ones, signs, ones, ones], dim=1)  # x, y, z, nx, ny, nz, reach
+    return features * flip[:, None, :]
 
 
 def _conv(cin: int, cout: int, stride: int = 1) -> nn.Sequential:
@@ -102,13 +126,18 @@ class HeightmapNet(nn.Module):
     out of reach get -30). The U-Net runs on the patch's grid and on the grid turned half a turn, and
     every point averages what the two feature maps say at its place; with half-turn invariant point
     features (heights, products of the odd coordinates) the logits are exactly invariant to the turn.
+    With ``symmetry="canonical"`` the U-Net runs once, on the patch mirrored into its canonical image
+    (``canonical_mirror``).
     """
 
-    def __init__(self, grid: int = 33, cell: float = 0.005, width: int = 16, head: int = 64):
+    def __init__(self, grid: int = 33, cell: float = 0.005, width: int = 16, head: int = 64,
+                 symmetry: str = "average"):
         super().__init__()
         if grid % 2 == 0:
             raise ValueError("the height map needs an odd number of cells per side")
-        self.grid, self.cell = grid, cell
+        if symmetry not in SYMMETRIES:
+            raise ValueError(f"unknown symmetry {symmetry!r}; use one of {', '.join(SYMMETRIES)}")
+        self.grid, self.cell, self.symmetry = grid, cell, symmetry
         w = width
         self.enc1 = nn.Sequential(_conv(GRID_CHANNELS, w), _conv(w, w))
         self.enc2 = nn.Sequential(_conv(w, 2 * w, stride=2), _conv(2 * w, 2 * w))
@@ -154,15 +183,22 @@ class HeightmapNet(nn.Module):
 
     def forward(self, features: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
         b = len(features)
+        if self.symmetry == "canonical":
+            features = canonical_mirror(features, mask)
         grid, top = self.rasterise(features, mask)
-        turned = grid.flip(2, 3) * grid.new_tensor(TURN_SIGN)[:, None, None]
-        maps = self.unet(torch.cat([grid, turned]))
         # Cell centres sit at -1 .. 1 in grid_sample's align_corners=True coordinates.
         where = (features[..., :2] / (self.cell * (self.grid // 2)))[:, :, None, :]
-        where = torch.cat([where, -where]).to(maps.dtype)
-        both = F.grid_sample(maps, where, mode="bilinear", align_corners=True).squeeze(-1).transpose(1, 2)
         scored = mask & (features[..., 6] > 0.5)
-        sampled = 0.5 * (both[:b] + both[b:])[scored]
+        if self.symmetry == "canonical":
+            maps = self.unet(grid)
+            sampled = F.grid_sample(maps, where.to(maps.dtype), mode="bilinear", align_corners=True)
+            sampled = sampled.squeeze(-1).transpose(1, 2)[scored]
+        else:
+            turned = grid.flip(2, 3) * grid.new_tensor(TURN_SIGN)[:, None, None]
+            maps = self.unet(torch.cat([grid, turned]))
+            where = torch.cat([where, -where]).to(maps.dtype)
+            both = F.grid_sample(maps, where, mode="bilinear", align_corners=True).squeeze(-1).transpose(1, 2)
+            sampled = 0.5 * (both[:b] + both[b:])[scored]
         z = features[..., 2][scored][:, None] / HEIGHT_SCALE
         odd = torch.stack([features[..., 0] / self.half_width, features[..., 1] / self.half_width,
                            features[..., 3], features[..., 4]], dim=-1)[scored]

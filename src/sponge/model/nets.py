@@ -27,7 +27,7 @@ from torch import nn
 
 from sponge.exceptions import InputError
 from sponge.model.base import ContactModel
-from sponge.model.heightmap import HeightmapNet, fuse_batch_norms, patch_batch
+from sponge.model.heightmap import SYMMETRIES, HeightmapNet, fuse_batch_norms, patch_batch
 from sponge.perception.camera import PointCloud
 from sponge.sim.frames import tool_rotation
 
@@ -94,6 +94,7 @@ class NetConfig:
     grid: int = 33  # heightmap: cells per side (odd: the contact point is a cell centre)
     cell: float = 0.005  # heightmap: cell size (m); the patch is grid * cell wide
     grid_width: int = 16  # heightmap: channels of the first U-Net level
+    symmetry: str = "average"  # heightmap: how the sponge's symmetry is built in (model/heightmap.py)
     coord_scale: float = 0.1  # paper: centred xyz are divided by this (m) so inputs are of order one
 
     @property
@@ -233,9 +234,11 @@ def build_net(config: NetConfig, seed: int = 0) -> nn.Module:
         raise InputError(f"unknown architecture {config.arch!r}; use one of {', '.join(ARCHS)}")
     if config.backbone not in BACKBONES:
         raise InputError(f"unknown backbone {config.backbone!r}; use one of {', '.join(BACKBONES)}")
+    if config.symmetry not in SYMMETRIES:
+        raise InputError(f"unknown symmetry {config.symmetry!r}; use one of {', '.join(SYMMETRIES)}")
     torch.manual_seed(seed)
     if config.heightmap:
-        return HeightmapNet(config.grid, config.cell, config.grid_width)
+        return HeightmapNet(config.grid, config.cell, config.grid_width, symmetry=config.symmetry)
     return PointNetSeg(config.in_dim, config.width, config.global_dim, config.stages)
 
 
@@ -251,8 +254,8 @@ def load_model(folder: str | Path) -> LearnedContact:
                          "train one with 'sponge train' or use --model default")
     try:
         card = json.loads(card_path.read_text())
-        # Cards from before the height map and the paper model's coordinate scale:
-        config = NetConfig(**{"backbone": "pointnet", "coord_scale": 1.0, **card["net"]})
+        # Cards from before the height map, the paper model's coordinate scale and the symmetry choice:
+        config = NetConfig(**{"backbone": "pointnet", "coord_scale": 1.0, "symmetry": "average", **card["net"]})
         net = build_net(config)
         net.load_state_dict(torch.load(weights, weights_only=True))
     except (ValueError, KeyError, RuntimeError, TypeError) as exc:

@@ -91,7 +91,7 @@ def contact_kept_subsample(x, y, m, count: int, generator: torch.Generator):
 def train(data: str | Path, arch: str = "local", out: str | Path = "model", epochs: int = 60, batch: int = 32,
           lr: float = 2e-3, patience: int = 10, seed: int = 0, max_minutes: float | None = None,
           log=print, command: list[str] | None = None, init: str | Path | None = None,
-          backbone: str = "heightmap") -> LearnedContact:
+          backbone: str = "heightmap", symmetry: str = "average") -> LearnedContact:
     """Train, keep the epoch with the best validation F1, tune the threshold on validation, save.
 
     ``init`` starts from a trained model folder's weights (same architecture) to train further.
@@ -100,7 +100,7 @@ def train(data: str | Path, arch: str = "local", out: str | Path = "model", epoc
     torch.manual_seed(seed)
     rng = np.random.default_rng(seed)
     generator = torch.Generator().manual_seed(seed)
-    config = NetConfig(arch=arch, backbone=backbone)
+    config = NetConfig(arch=arch, backbone=backbone, symmetry=symmetry)
     net = build_net(config, seed)  # refuses an unknown architecture before the data is read
     if init is not None:
         start = load_model(init)
