@@ -3,9 +3,9 @@
 Usage: python benchmarks/predict.py [--maps 512] [--repeats 3] [--model default]
 
 The nets run in one process on the same candidates (random points and yaws on the built-in bowl):
-the local model (``--model``), the local model's PointNet backbone (untrained, the shape it had
-before the height map) and the paper's PointNet; the figure is the median over repeats, and the
-ratios are what to compare.
+the local model (``--model``), untrained nets of the local model's other shapes (the height map with
+either symmetry, the PointNet backbone it had before the height map) and the paper's PointNet; the
+figure is the median over repeats, and the ratios are what to compare.
 """
 
 from __future__ import annotations
@@ -45,22 +45,27 @@ def main():
     yaws = rng.uniform(-np.pi / 2, np.pi / 2, args.maps)
     local = load_model(args.model)
     models = {"local": local}
-    for name, config in (("local-pointnet", NetConfig(arch="local", backbone="pointnet")),
+    for name, config in (("heightmap-average", NetConfig(symmetry="average")),
+                         ("heightmap-canonical", NetConfig(symmetry="canonical")),
+                         ("local-pointnet", NetConfig(arch="local", backbone="pointnet")),
                          ("paper", NetConfig(arch="paper"))):
         models[name] = LearnedContact(build_net(config), config)
     print(f"# predict benchmark: built-in bowl, {len(cloud)} points, {args.maps} maps, "
           f"torch {torch.__version__}, {torch.get_num_threads()} threads, native bf16: {native_bf16()}, "
-          f"local backbone: {local.config.backbone}")
+          f"local backbone: {local.config.backbone}, symmetry: {local.config.symmetry}")
     rates = {}
-    for precision in ("fp32", "bf16"):
+    precisions = ("fp32", "bf16") if native_bf16() else ("fp32",)  # emulated bfloat16 is slow and never used
+    for precision in precisions:
         for name, model in models.items():
             model.bf16 = precision == "bf16"
             rates[name, precision] = maps_per_second(model, cloud, indices, yaws, args.repeats)
             print(f"{name} {precision}: {rates[name, precision]:.0f} maps/s")
-        print(f"local / paper ({precision}): {rates['local', precision] / rates['paper', precision]:.1f}x, "
-              f"local / local-pointnet: {rates['local', precision] / rates['local-pointnet', precision]:.1f}x")
+        paper = rates["paper", precision]
+        print(f"over paper ({precision}): " + ", ".join(f"{name} {rates[name, precision] / paper:.1f}x"
+                                                       for name in models if name != "paper"))
     print(f"rigid: {maps_per_second(RigidFootprint(), cloud, indices, yaws, args.repeats):.0f} maps/s")
-    print(f"local bf16 / fp32: {rates['local', 'bf16'] / rates['local', 'fp32']:.2f}x")
+    if "bf16" in precisions:
+        print(f"local bf16 / fp32: {rates['local', 'bf16'] / rates['local', 'fp32']:.2f}x")
 
 
 if __name__ == "__main__":

@@ -183,3 +183,10 @@ def test_evaluate_model_cli(tiny_dataset, tmp_path, capsys):
     assert result["posed"]["f1"] == pytest.approx(result["seen"]["f1"], abs=0.02)
     assert main(["evaluate-model", "--data", str(tiny_dataset), "--model", str(tmp_path / "nothing")]) == 2
     assert "not a model folder" in capsys.readouterr().err
+
+
+def test_train_cli_refuses_an_unknown_symmetry_before_writing(tiny_dataset, tmp_path, capsys):
+    out = tmp_path / "m"
+    assert main(["train", "--data", str(tiny_dataset), "--symmetry", "both", "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "unknown --symmetry 'both'" in err and "\n" not in err and not out.exists()
