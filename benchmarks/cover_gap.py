@@ -1,0 +1,58 @@
+"""How far the plan's set cover is from the best cover of its candidates, and what can be proven.
+
+Usage: python benchmarks/cover_gap.py [--dish bowl] [--target 0.98] [--seconds 600] [--integral-points]
+
+Builds the planner's candidates and coverage matrix for a built-in dish (bundled model at its
+threshold), then prints the LP bound, the cover ``ilp_cover`` finds in its default 0.3 s, and what
+HiGHS reaches with ``--seconds``: its best cover and its proven lower (dual) bound. Where the dual
+bound exceeds 1.05 x the LP bound, no cover is within 5% of the LP bound.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+from scipy import optimize
+
+from sponge.geometry.dishes import make_dish
+from sponge.model.nets import load_model
+from sponge.perception.camera import capture
+from sponge.plan.candidates import make_candidates
+from sponge.plan.cover import cover_program, ilp_cover, lp_relaxation
+from sponge.plan.planner import PlanSettings
+from sponge.sim.press import PressSpec
+from sponge.sim.sponge_body import SpongeSpec
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--dish", default="bowl")
+    parser.add_argument("--target", type=float, default=0.98)
+    parser.add_argument("--seconds", type=float, default=600.0, help="HiGHS time limit")
+    parser.add_argument("--integral-points", action="store_true", help="declare the point variables integral too")
+    args = parser.parse_args()
+    cloud = capture(make_dish(args.dish))
+    model = load_model("default")
+    settings = PlanSettings()
+    candidates = make_candidates(cloud, settings.centres, settings.yaws_deg, SpongeSpec(), PressSpec(), settings.seed)
+    matrix = (model.predict(cloud, candidates.indices, candidates.yaws) >= model.threshold).astype(float)
+    program = cover_program(matrix, args.target, 1.0)
+    bound = lp_relaxation(matrix, args.target, 1.0, program).bound
+    quick = ilp_cover(matrix, args.target)
+    print(f"# {args.dish}: {matrix.shape[0]} candidates x {matrix.shape[1]} points, target {args.target}")
+    print(f"LP bound {bound}, ilp_cover (0.3 s) {len(quick.rows)} presses")
+    if args.integral_points:
+        program = {**program, "integrality": np.ones_like(program["integrality"])}
+    began = time.perf_counter()
+    result = optimize.milp(**program, options={"time_limit": args.seconds, "disp": False})
+    best = None if result.x is None else round(result.fun)
+    dual = getattr(result, "mip_dual_bound", None)
+    print(f"HiGHS {time.perf_counter() - began:.0f} s: best cover {best}, proven lower bound {dual}")
+    if dual is not None and dual > 1.05 * bound:
+        print(f"every cover has at least {dual:.0f} presses > 1.05 x the LP bound ({1.05 * bound:.1f})")
+
+
+if __name__ == "__main__":
+    main()
