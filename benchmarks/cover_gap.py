@@ -40,7 +40,7 @@ def main():
     matrix = (model.predict(cloud, candidates.indices, candidates.yaws) >= model.threshold).astype(float)
     program = cover_program(matrix, args.target, 1.0)
     bound = lp_relaxation(matrix, args.target, 1.0, program).bound
-    quick = ilp_cover(matrix, args.target)
+    quick = ilp_cover(matrix, args.target, program=program)
     print(f"# {args.dish}: {matrix.shape[0]} candidates x {matrix.shape[1]} points, target {args.target}")
     print(f"LP bound {bound}, ilp_cover (0.3 s) {len(quick.rows)} presses")
     if args.integral_points:

@@ -111,9 +111,9 @@ def test_local_model_is_pose_invariant_and_paper_model_is_not(bowl, bowl_cloud, 
 def test_canonical_height_map_sees_every_mirror_image_of_a_patch_alike(bowl_cloud):
     rng = np.random.default_rng(6)
     indices, yaws = rng.integers(0, len(bowl_cloud), 8), rng.uniform(-1.5, 1.5, 8)
-    feats, mask, _ = patch_batch(bowl_cloud.points, bowl_cloud.normals, indices, yaws, 0.0825)
-    feats, mask = torch.from_numpy(feats), torch.from_numpy(mask)
     canonical, average = _random_model("local", symmetry="canonical"), _random_model("local")
+    feats, mask, _ = patch_batch(bowl_cloud.points, bowl_cloud.normals, indices, yaws, canonical.net.half_width)
+    feats, mask = torch.from_numpy(feats), torch.from_numpy(mask)
     with torch.no_grad():
         logits = canonical.net(feats, mask)
         mirrored_x = feats.clone()
