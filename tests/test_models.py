@@ -190,3 +190,45 @@ def test_train_cli_refuses_an_unknown_symmetry_before_writing(tiny_dataset, tmp_
     assert main(["train", "--data", str(tiny_dataset), "--symmetry", "both", "--out", str(out)]) == 2
     err = capsys.readouterr().err.strip()
     assert "unknown --symmetry 'both'" in err and "\n" not in err and not out.exists()
+
+
+def test_distillation_targets_are_the_teachers_maps_of_each_training_press(tiny_dataset, tmp_path):
+    from sponge.model.train import _arrays, distillation_targets, load_teacher
+
+    config = NetConfig(symmetry="canonical")
+    LearnedContact(build_net(NetConfig(), seed=3), NetConfig()).save(tmp_path / "teacher", {})
+    teacher = load_teacher(tmp_path / "teacher", config)
+    dataset = dataset_file.load(tiny_dataset)
+    x, y, m = _arrays(dataset, "train", config)
+    soft = distillation_targets(teacher, x, m, y, 1.0)
+    assert torch.equal(distillation_targets(teacher, x, m, y, 0.0), y)
+    assert torch.allclose(distillation_targets(teacher, x, m, y, 0.25), 0.75 * y + 0.25 * soft)
+    # Row by row, the targets are what the teacher predicts through the contact-model interface.
+    dish = next(iter(dataset.dishes.values()))
+    cloud = PointCloud(dish.points, dish.normals, dish.camera_position, dish.point_area)
+    rows = np.flatnonzero(dish.presses["converged"] & (dish.presses["split"] == TRAIN))
+    maps = teacher.predict(cloud, dish.presses["index"][rows], dish.presses["yaw"][rows])
+    for row, full in enumerate(maps):
+        _, _, crops = patch_batch(dish.points, dish.normals, dish.presses["index"][rows[row:row + 1]],
+                                  dish.presses["yaw"][rows[row:row + 1]], teacher.net.half_width)
+        count = int(m[row].sum())
+        assert count == len(crops[0]) and np.allclose(soft[row, :count].numpy(), full[crops[0]], atol=1e-5)
+        assert not soft[row, count:].any()
+    assert soft[m].std() > 0.01  # the teacher's maps vary, so the comparison above could fail
+
+
+def test_train_cli_distils_a_teacher_and_refuses_one_it_cannot_read(tiny_dataset, tmp_path, capsys):
+    LearnedContact(build_net(NetConfig(), seed=3), NetConfig()).save(tmp_path / "teacher", {})
+    pointnet = NetConfig(backbone="pointnet")
+    LearnedContact(build_net(pointnet), pointnet).save(tmp_path / "pointnet", {})
+    base = ["train", "--data", str(tiny_dataset), "--symmetry", "canonical", "--epochs", "1"]
+    assert main([*base, "--teacher", str(tmp_path / "teacher"), "--out", str(tmp_path / "m")]) == 0
+    card = json.loads((tmp_path / "m" / "card.json").read_text())
+    assert card["teacher"] == str(tmp_path / "teacher") and card["teacher_weight"] == 0.5
+    capsys.readouterr()
+    for extra, message in ((["--teacher", str(tmp_path / "pointnet")], "is a pointnet model"),
+                           (["--teacher", str(tmp_path / "teacher"), "--teacher-weight", "2"], "in [0, 1]"),
+                           (["--teacher", str(tmp_path / "none")], "not a model folder")):
+        assert main([*base, *extra, "--out", str(tmp_path / "bad")]) == 2
+        err = capsys.readouterr().err.strip()
+        assert message in err and "\n" not in err and not (tmp_path / "bad").exists()

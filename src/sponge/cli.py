@@ -161,7 +161,8 @@ def cmd_train(args) -> int:
         raise SpongeError("--epochs and --batch must be at least 1")
     train(args.data, arch=args.arch, out=args.out, epochs=args.epochs, batch=args.batch, lr=args.lr,
           patience=args.patience, seed=args.seed, max_minutes=args.max_minutes, command=["sponge", *sys.argv[1:]],
-          init=args.init, backbone=args.backbone, symmetry=args.symmetry)
+          init=args.init, backbone=args.backbone, symmetry=args.symmetry, teacher=args.teacher,
+          teacher_weight=args.teacher_weight)
     return 0
 
 
@@ -531,6 +532,10 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--seed", type=int, default=0)
     t.add_argument("--max-minutes", type=float, help="stop training after this long")
     t.add_argument("--init", help="start from this trained model folder (same --arch) and train further")
+    t.add_argument("--teacher", help="distil this trained model folder: targets mix each label with its "
+                                     "probability (height-map models of the same grid)")
+    t.add_argument("--teacher-weight", type=float, default=0.5,
+                   help="share of the teacher's probability in each target, 0 to 1 (default 0.5)")
     t.set_defaults(func=cmd_train)
 
     e = sub.add_parser("evaluate-model", help="precision, recall, F1, IoU of a contact model on a dataset")

@@ -88,15 +88,41 @@ def contact_kept_subsample(x, y, m, count: int, generator: torch.Generator):
             torch.gather(m, 1, keep))
 
 
+def load_teacher(folder: str | Path, config: NetConfig) -> LearnedContact:
+    """A trained model whose probabilities can be read off the student's training patches.
+
+    Both must be height-map models of the same grid: then the teacher runs on exactly the student's
+    features, once, before training.
+    """
+    teacher = load_model(folder)
+    same_grid = (teacher.config.grid, teacher.config.cell) == (config.grid, config.cell)
+    if not (config.heightmap and teacher.config.heightmap and same_grid):
+        kind = teacher.config.backbone if teacher.config.arch == "local" else "paper"
+        raise InputError(f"--teacher {str(folder)!r} is a {kind} model; distillation needs a height-map local "
+                         "model and student (--arch local --backbone heightmap) with the same grid")
+    return teacher
+
+
+def distillation_targets(teacher: LearnedContact, x, m, labels, weight: float) -> torch.Tensor:
+    """Per-point targets ``(1 - weight) * label + weight * the teacher's probability`` (0 on padding)."""
+    soft = _scores(teacher.inference_net, x, m) * m
+    return (1 - weight) * labels + weight * soft
+
+
 def train(data: str | Path, arch: str = "local", out: str | Path = "model", epochs: int = 60, batch: int = 32,
           lr: float = 2e-3, patience: int = 10, seed: int = 0, max_minutes: float | None = None,
           log=print, command: list[str] | None = None, init: str | Path | None = None,
-          backbone: str = "heightmap", symmetry: str = "average") -> LearnedContact:
+          backbone: str = "heightmap", symmetry: str = "average", teacher: str | Path | None = None,
+          teacher_weight: float = 0.5) -> LearnedContact:
     """Train, keep the epoch with the best validation F1, tune the threshold on validation, save.
 
     ``init`` starts from a trained model folder's weights (same architecture) to train further.
+    ``teacher`` (a trained model folder) distils it: each training point's target mixes its label with
+    the teacher's probability, ``teacher_weight`` of the latter. Validation always scores the labels.
     Returns the trained model (also written to ``out`` with its model card).
     """
+    if not 0.0 <= teacher_weight <= 1.0:
+        raise InputError(f"the teacher's weight must be in [0, 1], got {teacher_weight}")
     torch.manual_seed(seed)
     rng = np.random.default_rng(seed)
     generator = torch.Generator().manual_seed(seed)
@@ -107,12 +133,16 @@ def train(data: str | Path, arch: str = "local", out: str | Path = "model", epoc
         if start.config.arch != arch:
             raise InputError(f"--init model is a {start.config.arch!r} model, not {arch!r}")
         config, net = dataclasses.replace(start.config, threshold=0.5), start.net
+    tutor = load_teacher(teacher, config) if teacher is not None else None
     dataset = dataset_file.load(data)
     x_train, y_train, m_train = _arrays(dataset, "train", config)
     x_val, y_val, m_val = _arrays(dataset, "val", config)
     log(f"train {arch} ({config.backbone if arch == 'local' else 'pointnet'}): {len(x_train)} training and "
         f"{len(x_val)} validation presses, {x_train.shape[1]} points each, "
         f"positives {float(y_train[m_train].mean()):.3f}")
+    if tutor is not None:
+        y_train = distillation_targets(tutor, x_train, m_train, y_train, teacher_weight)
+        log(f"targets: {1 - teacher_weight:g} x label + {teacher_weight:g} x the probability of {teacher}")
     optimiser = torch.optim.Adam(net.parameters(), lr=lr)
     schedule = torch.optim.lr_scheduler.CosineAnnealingLR(optimiser, T_max=epochs, eta_min=lr / 20)
     loss_fn = torch.nn.BCEWithLogitsLoss(reduction="none")
@@ -179,6 +209,8 @@ def train(data: str | Path, arch: str = "local", out: str | Path = "model", epoc
         "threads": torch.get_num_threads(),
         "command": command or [],
         "init": str(init) if init is not None else None,
+        "teacher": str(teacher) if teacher is not None else None,
+        "teacher_weight": teacher_weight if teacher is not None else None,
         "settings": {"epochs": epochs, "batch": batch, "lr": lr, "patience": patience, "max_minutes": max_minutes,
                      "train_points": TRAIN_POINTS},
     }
