@@ -156,7 +156,7 @@ def train(data: str | Path, arch: str = "local", out: str | Path = "model", epoc
         for start in range(0, len(order), batch):
             idx = torch.from_numpy(order[start:start + batch])
             x, y, m = x_train[idx], y_train[idx], m_train[idx]
-            if config.heightmap:
+            if config.heightmap and config.symmetry != "canonical":  # a canonical net is mirror invariant
                 x = mirrored(x, generator)
             elif arch == "paper":  # a PointNet's max-pool barely depends on the point count
                 x, y, m = contact_kept_subsample(x, y, m, TRAIN_POINTS, generator)
