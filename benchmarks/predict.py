@@ -1,11 +1,13 @@
 """Contact maps per second, batched, for the local and the paper model on a 2048-point cloud.
 
-Usage: python benchmarks/predict.py [--maps 512] [--repeats 3] [--model default]
+Usage: python benchmarks/predict.py [--maps 512] [--repeats 3] [--model default] [--batches 1,2,4,8,16,32,64]
 
 The nets run in one process on the same candidates (random points and yaws on the built-in bowl):
 the local model (``--model``), untrained nets of the local model's other shapes (the height map with
-either symmetry, the PointNet backbone it had before the height map) and the paper's PointNet; the
-figure is the median over repeats, and the ratios are what to compare.
+either symmetry, the PointNet backbone it had before the height map) and the paper's PointNet. Each
+net is timed at every batch size (maps per forward pass) and compared at its fastest, the way
+``predict`` runs it by default (``NetConfig.predict_batch``); the figure is the median over repeats,
+and the ratios are what to compare.
 """
 
 from __future__ import annotations
@@ -23,12 +25,12 @@ from sponge.model.rigid import RigidFootprint
 from sponge.perception.camera import capture
 
 
-def maps_per_second(model, cloud, indices, yaws, repeats):
-    model.predict(cloud, indices[:8], yaws[:8])  # warm up
+def maps_per_second(model, cloud, indices, yaws, repeats, **batch):
+    model.predict(cloud, indices[:8], yaws[:8], **batch)  # warm up
     times = []
     for _ in range(repeats):
         began = time.perf_counter()
-        model.predict(cloud, indices, yaws)
+        model.predict(cloud, indices, yaws, **batch)
         times.append(time.perf_counter() - began)
     return len(indices) / statistics.median(times)
 
@@ -38,7 +40,9 @@ def main():
     parser.add_argument("--maps", type=int, default=512)
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--model", default="default", help="local model folder (default: bundled)")
+    parser.add_argument("--batches", default="1,2,4,8,16,32,64", help="batch sizes to time each net at")
     args = parser.parse_args()
+    batches = [int(b) for b in args.batches.split(",")]
     cloud = capture(make_dish("bowl"))
     rng = np.random.default_rng(0)
     indices = rng.integers(0, len(cloud), args.maps)
@@ -58,8 +62,11 @@ def main():
     for precision in precisions:
         for name, model in models.items():
             model.bf16 = precision == "bf16"
-            rates[name, precision] = maps_per_second(model, cloud, indices, yaws, args.repeats)
-            print(f"{name} {precision}: {rates[name, precision]:.0f} maps/s")
+            by_batch = {b: maps_per_second(model, cloud, indices, yaws, args.repeats, batch=b) for b in batches}
+            best = max(by_batch, key=by_batch.get)
+            rates[name, precision] = by_batch[best]
+            print(f"{name} {precision}: {by_batch[best]:.0f} maps/s at batch {best} (default "
+                  f"{model.config.predict_batch}); " + ", ".join(f"{b}: {r:.0f}" for b, r in by_batch.items()))
         paper = rates["paper", precision]
         print(f"over paper ({precision}): " + ", ".join(f"{name} {rates[name, precision] / paper:.1f}x"
                                                        for name in models if name != "paper"))

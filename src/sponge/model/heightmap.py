@@ -199,11 +199,12 @@ class HeightmapNet(nn.Module):
             where = torch.cat([where, -where]).to(maps.dtype)
             both = F.grid_sample(maps, where, mode="bilinear", align_corners=True).squeeze(-1).transpose(1, 2)
             sampled = 0.5 * (both[:b] + both[b:])[scored]
-        z = features[..., 2][scored][:, None] / HEIGHT_SCALE
-        odd = torch.stack([features[..., 0] / self.half_width, features[..., 1] / self.half_width,
-                           features[..., 3], features[..., 4]], dim=-1)[scored]
+        picked = features[scored]
+        z = picked[:, 2:3] / HEIGHT_SCALE
+        odd = torch.stack([picked[:, 0] / self.half_width, picked[:, 1] / self.half_width, picked[:, 3], picked[:, 4]],
+                          dim=-1)
         i, j = torch.triu_indices(4, 4)
-        point = torch.cat([z, features[..., 5][scored][:, None], top[scored][:, None] - z, odd[:, i] * odd[:, j]], dim=1)
+        point = torch.cat([z, picked[:, 5:6], top[scored][:, None] - z, odd[:, i] * odd[:, j]], dim=1)
         scores = self.head(torch.cat([sampled, point.to(sampled.dtype)], dim=1)).squeeze(-1)
         logits = torch.full(mask.shape, -30.0, dtype=scores.dtype)
         logits[scored] = scores

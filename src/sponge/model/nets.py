@@ -102,6 +102,17 @@ class NetConfig:
         return self.arch == "local" and self.backbone == "heightmap"
 
     @property
+    def predict_batch(self) -> int:
+        """Maps per forward pass in ``predict``: where each net ran fastest on two cores (``benchmarks/predict.py``).
+
+        Smaller batches keep the activations in cache: the paper model's whole-cloud PointNet is
+        2.5x faster two maps at a time than 64.
+        """
+        if self.heightmap:
+            return 32
+        return 8 if self.arch == "local" else 2
+
+    @property
     def in_dim(self) -> int:
         if self.heightmap:
             return 7
@@ -187,8 +198,10 @@ class LearnedContact(ContactModel):
         return torch.sigmoid(logits.float()).numpy()
 
     @torch.no_grad()
-    def predict(self, cloud: PointCloud, indices, yaws, batch: int = 64) -> np.ndarray:
+    def predict(self, cloud: PointCloud, indices, yaws, batch: int | None = None) -> np.ndarray:
+        """(K, N) contact probabilities, ``batch`` maps at a time (default: ``NetConfig.predict_batch``)."""
         indices, yaws = np.asarray(indices, dtype=int), np.asarray(yaws, dtype=float)
+        batch = batch or self.config.predict_batch
         out = np.zeros((len(indices), len(cloud)), dtype=np.float32)
         for start in range(0, len(indices), batch):
             chunk = range(start, min(start + batch, len(indices)))
