@@ -83,6 +83,19 @@ def test_inference_net_gives_the_trained_nets_maps(bowl_cloud):
                           atol=1e-5)
 
 
+@pytest.mark.parametrize("config", [NetConfig(), NetConfig(backbone="pointnet"), NetConfig(arch="paper")],
+                         ids=["heightmap", "pointnet", "paper"])
+def test_maps_do_not_depend_on_how_many_are_predicted_at_once(bowl_cloud, config):
+    rng = np.random.default_rng(7)
+    indices, yaws = rng.integers(0, len(bowl_cloud), 12), rng.uniform(-1.5, 1.5, 12)
+    model = LearnedContact(build_net(config, seed=1), config, bf16=False)
+    alone = np.concatenate([model.predict(bowl_cloud, indices[k:k + 1], yaws[k:k + 1]) for k in range(12)])
+    default = model.predict(bowl_cloud, indices, yaws)  # config.predict_batch at a time, padded to the widest
+    assert np.abs(default - alone).max() < 1e-6
+    assert np.abs(model.predict(bowl_cloud, indices, yaws, batch=5) - alone).max() < 1e-6
+    assert alone[alone > 0].std() > 1e-4  # untrained, yet the maps vary more than the tolerance
+
+
 @pytest.mark.parametrize("backbone, symmetry", [("heightmap", "average"), ("heightmap", "canonical"),
                                                ("pointnet", "average")])
 def test_local_model_is_pose_invariant_and_paper_model_is_not(bowl, bowl_cloud, backbone, symmetry):
