@@ -1,3 +1,4 @@
+import dataclasses
 import json
 
 import numpy as np
@@ -148,6 +149,9 @@ def test_benchmark_workers_give_the_serial_rows_and_resume(tmp_path):
     before = (tmp_path / "workers" / "results.json").read_bytes()
     assert run_benchmark(spec, tmp_path / "workers", log=lambda text: None, workers=2) == side_by_side
     assert (tmp_path / "workers" / "results.json").read_bytes() == before  # nothing reran
+    with pytest.raises(InputError, match="other settings"):  # the candidate yaws are part of what was run
+        run_benchmark(dataclasses.replace(spec, yaws_deg=(0.0, 90.0)), tmp_path / "workers", log=lambda text: None)
+    assert (tmp_path / "workers" / "results.json").read_bytes() == before
     with pytest.raises(InputError, match="--workers"):
         run_benchmark(spec, tmp_path / "none", workers=0)
     assert not (tmp_path / "none").exists()
@@ -198,6 +202,7 @@ def test_sliding_between_two_presses_wipes_the_band_between_them():
     (["--placements", "0"], "at least 1"),
     (["--workers", "0"], "--workers must be at least 1"),
     (["--dishes", "teapot"], "unknown dish"),
+    (["--yaws", "0,nan"], "finite"),
 ])
 def test_benchmark_bad_input_is_one_line_and_exit_2(capsys, tmp_path, args, needle):
     assert main(["benchmark", *args, "--out", str(tmp_path / "b")]) == 2

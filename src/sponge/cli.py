@@ -428,7 +428,7 @@ def cmd_benchmark(args) -> int:
                              centres=args.centres, seed=args.seed, paper_model=args.paper_model,
                              local_model=args.local_model, confidence=args.confidence, slide=args.slide, strokes=args.strokes,
                              out_of_reach=args.out_of_reach, retries=args.retries, passes=args.passes,
-                             repair=args.repair)
+                             repair=args.repair, yaws_deg=tuple(_floats(args.yaws, len(args.yaws.split(",")), "--yaws")))
     rows = run_benchmark(spec, args.out, log=(lambda text: None) if args.json else print, workers=args.workers)
     outputs = save_outputs(rows, args.out)
     if args.json:
@@ -613,6 +613,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="where no candidate set reaches --target: plan every reachable point (max, default) "
                         "or the target's fraction of them (scale)")
     b.add_argument("--centres", type=int, default=128, help="candidate points per plan (default 128)")
+    b.add_argument("--yaws", default="-45,0,45,90", help="candidate yaws in degrees (default -45,0,45,90)")
     b.add_argument("--confidence", type=float, help="probability at which a point counts as covered (learned models)")
     b.add_argument("--seed", type=int, default=0)
     b.add_argument("--slide", action="store_true", help="execute with the sponge sliding between waypoints")

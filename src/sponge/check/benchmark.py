@@ -21,6 +21,7 @@ from sponge.exceptions import InputError
 from sponge.geometry.dishes import Dish, place_dish
 from sponge.geometry.mesh_io import resolve_dish
 from sponge.perception.camera import capture
+from sponge.plan.candidates import DEFAULT_YAWS_DEG
 from sponge.plan.plan_file import write_json
 from sponge.plan.planner import PLANNERS, PlanSettings, plan_coverage
 from sponge.plan.tour import path_length
@@ -44,6 +45,7 @@ class BenchmarkSpec:
         confidence: Probability at which a predicted point counts as covered (None: the model's threshold).
         centres: Candidate points for the learned and rigid models; ``oracle_centres`` for the oracle,
             whose every candidate is a simulated press.
+        yaws_deg: Candidate yaws at each candidate point (``PlanSettings.yaws_deg``).
         points: Cloud size.
         paper_model, local_model: Folders of the trained paper and local models ("default": bundled).
         slide: Execute with the sponge sliding between waypoints (``execute(slide=True)``).
@@ -65,6 +67,7 @@ class BenchmarkSpec:
     out_of_reach: str = "max"
     centres: int = 128
     oracle_centres: int = 24
+    yaws_deg: tuple[float, ...] = DEFAULT_YAWS_DEG
     points: int = 2048
     n_sets: int = 50
     seed: int = 0
@@ -93,7 +96,9 @@ class BenchmarkSpec:
             raise InputError(f"--placements must be at least 1, got {self.placements}")
 
     def key(self) -> dict:
-        return {k: v for k, v in dataclasses.asdict(self).items() if k not in ("dishes", "placements", "planners", "models")}
+        skipped = ("dishes", "placements", "planners", "models")
+        return {k: list(v) if isinstance(v, tuple) else v  # as JSON gives them back
+                for k, v in dataclasses.asdict(self).items() if k not in skipped}
 
 
 def placement(seed: int, dish: str, k: int) -> tuple[float, list[float]]:
@@ -181,6 +186,7 @@ def _run_placement(spec: BenchmarkSpec, dish_name: str, base: Dish, k: int, todo
         model = models[model_name]
         settings = PlanSettings(planner=planner, target=spec.target, n_sets=spec.n_sets, seed=spec.seed + k,
                                 centres=spec.oracle_centres if model_name == "oracle" else spec.centres,
+                                yaws_deg=spec.yaws_deg,
                                 confidence=None if model_name in ("rigid", "oracle") else spec.confidence,
                                 fill_gaps=model_name != "oracle",
                                 strokes=spec.strokes and planner != "paper" and model_name != "oracle",
