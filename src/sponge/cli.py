@@ -33,6 +33,11 @@ def _finite(value: float, what: str) -> float:
     return value
 
 
+def _yaws(text: str) -> tuple[float, ...]:
+    """``--yaws``: any number of finite comma-separated degrees."""
+    return tuple(_floats(text, len(text.split(",")), "--yaws"))
+
+
 def _positive(value: float, what: str, unit: str) -> float:
     if not (_finite(value, what) > 0):
         raise SpongeError(f"{what} must be positive ({unit}), got {value}")
@@ -238,9 +243,8 @@ def cmd_plan(args) -> int:
                           "the built-in camera")
     if args.cloud is not None and args.place:
         raise SpongeError("--place moves a --dish; a --cloud is planned where it was scanned")
-    yaws = tuple(_floats(args.yaws, len(args.yaws.split(",")), "--yaws"))
     settings = PlanSettings(planner=args.planner, target=_target(args.target), centres=args.centres,
-                            yaws_deg=yaws, seed=args.seed,
+                            yaws_deg=_yaws(args.yaws), seed=args.seed,
                             time_limit=_positive(args.time_limit, "--time-limit", "seconds"),
                             confidence=args.confidence, strokes=args.strokes, out_of_reach=args.out_of_reach)
     sponge = SpongeSpec()
@@ -428,7 +432,7 @@ def cmd_benchmark(args) -> int:
                              centres=args.centres, seed=args.seed, paper_model=args.paper_model,
                              local_model=args.local_model, confidence=args.confidence, slide=args.slide, strokes=args.strokes,
                              out_of_reach=args.out_of_reach, retries=args.retries, passes=args.passes,
-                             repair=args.repair, yaws_deg=tuple(_floats(args.yaws, len(args.yaws.split(",")), "--yaws")))
+                             repair=args.repair, yaws_deg=_yaws(args.yaws))
     rows = run_benchmark(spec, args.out, log=(lambda text: None) if args.json else print, workers=args.workers)
     outputs = save_outputs(rows, args.out)
     if args.json:
