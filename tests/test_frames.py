@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 from conftest import random_upward_normal
 
-from sponge.sim.frames import tool_rotation
+from sponge.sim.frames import tool_rotation, tool_rotations
 
 
 def test_tool_rotation_is_a_frame_on_the_normal():
@@ -25,3 +25,13 @@ def test_yaw_turns_the_long_axis_about_the_normal():
     # Smooth in the normal: nearby normals give nearby frames.
     nearby = tool_rotation(normal + [1e-4, 0, 0], 0.0)
     assert np.abs(nearby - base).max() < 1e-3
+
+
+def test_tool_rotations_of_many_are_each_tool_rotation():
+    rng = np.random.default_rng(5)
+    normals = rng.normal(size=(50, 3))
+    normals[:3] = [[0, 0, 1], [0, 0, -1], [0, 0, 0.5]]  # the straight-up and straight-down cases
+    yaws = rng.uniform(-np.pi, np.pi, 50)
+    many = tool_rotations(normals, yaws)
+    assert many.shape == (50, 3, 3)
+    assert np.allclose(many, [tool_rotation(n, y) for n, y in zip(normals, yaws)], atol=1e-12)

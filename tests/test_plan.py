@@ -20,7 +20,7 @@ from sponge.plan.plan_file import cloud_from_record, plan_record, read_plan, wri
 from sponge.plan.planner import PlanSettings, plan_coverage
 from sponge.plan.shorten import shorten_tour
 from sponge.plan.strokes import StrokePredictor, prune_with_strokes
-from sponge.plan.tour import path_length, routing_tour, two_opt
+from sponge.plan.tour import path_length, shortest_tour, two_opt
 from sponge.sim.frames import tool_rotation
 from sponge.sim.press import PressSpec, start_height
 from sponge.sim.scene import PressScene
@@ -97,17 +97,40 @@ def test_out_of_reach_target_stops_or_falls_back_to_max_or_its_share_of_the_reac
         check_reachable(sets, 0.9, out_of_reach="most")
 
 
-def test_two_opt_and_routing_find_the_straight_line():
+def test_two_opt_and_shortest_tour_find_the_straight_line():
     rng = np.random.default_rng(0)
     line = np.c_[np.linspace(0, 1, 12), np.zeros(12), np.zeros(12)]
     shuffled = line[rng.permutation(12)]
-    for order in (two_opt(shuffled), routing_tour(shuffled)):
+    for order in (two_opt(shuffled), shortest_tour(shuffled)):
         assert sorted(order) == list(range(12))
         assert path_length(shuffled, order) == pytest.approx(1.0)
     start = np.array([1.2, 0, 0])  # begin at the far end
-    order = routing_tour(shuffled, start)
+    order = shortest_tour(shuffled, start)
     assert shuffled[order[0], 0] == pytest.approx(1.0)
     assert path_length(shuffled, order, start) == pytest.approx(1.2)
+
+
+def test_shortest_tour_is_the_optimal_open_path_on_small_sets():
+    # Every order of 8 presses, with and without a start: the tour must be the shortest open path.
+    import itertools
+    rng = np.random.default_rng(3)
+    orders = np.array(list(itertools.permutations(range(8))))
+    for trial in range(6):
+        positions = rng.uniform(0, 0.3, (8, 3))
+        start = None if trial % 2 else rng.uniform(0, 0.3, 3)
+        steps = np.linalg.norm(np.diff(positions[orders], axis=1), axis=2).sum(axis=1)
+        best = (steps if start is None else steps + np.linalg.norm(positions[orders[:, 0]] - start, axis=1)).min()
+        order = shortest_tour(positions, start)
+        assert sorted(order) == list(range(8))
+        assert path_length(positions, order, start) == pytest.approx(best, rel=1e-6)
+
+
+def test_shortest_tour_beats_two_opt_on_a_larger_set():
+    rng = np.random.default_rng(4)
+    positions, start = rng.uniform(0, 0.3, (60, 3)), np.zeros(3)
+    order = shortest_tour(positions, start)
+    assert sorted(order) == list(range(60))
+    assert path_length(positions, order, start) < path_length(positions, two_opt(positions, start), start)
 
 
 def test_shorten_drops_a_redundant_press_and_swaps_a_far_one_for_its_near_twin():
@@ -131,7 +154,7 @@ def test_shorten_keeps_the_target_and_never_lengthens_the_tour():
     short = shorten_tour(strength, rows, positions, needed, start=start)
     assert len(short) <= len(rows) and len(set(short)) == len(short)
     assert covered_by(strength, short).sum() >= needed
-    before = path_length(positions, rows[routing_tour(positions[rows], start)], start)
+    before = path_length(positions, rows[shortest_tour(positions[rows], start)], start)
     assert path_length(positions, short, start) < before
 
 

@@ -30,7 +30,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from sponge.sim.frames import tool_rotation
+from sponge.sim.frames import tool_rotations
 
 HEIGHT_SCALE = 0.04  # m: heights are divided by this before they enter the network
 GRID_CHANNELS = 8  # occupied, count / 4, top, lowest and mean height, mean normal (x, y, z)
@@ -57,7 +57,7 @@ def local_patch(points, normals, index: int, yaw: float, half_width: float):
 
 def patch_batch(cloud_points, cloud_normals, indices, yaws, half_width: float):
     """``local_patch`` for a batch of contacts, padded: (B, P, 7) features, (B, P) mask, crops."""
-    rotations = np.stack([tool_rotation(cloud_normals[i], y) for i, y in zip(indices, yaws)]).astype(np.float32)
+    rotations = tool_rotations(cloud_normals[np.asarray(indices, dtype=int)], yaws).astype(np.float32)
     points, normals = cloud_points.astype(np.float32), cloud_normals.astype(np.float32)
     local = (points[None] - points[np.asarray(indices)][:, None]) @ rotations
     rows, cols = np.nonzero(np.all(np.abs(local) < half_width, axis=2))  # row-major: each patch in cloud order

@@ -7,7 +7,7 @@ import dataclasses
 import numpy as np
 
 from sponge.perception.camera import PointCloud
-from sponge.sim.frames import tool_rotation
+from sponge.sim.frames import tool_rotation, tool_rotations
 from sponge.sim.press import PressSpec, free_start
 from sponge.sim.sponge_body import SpongeSpec
 
@@ -72,9 +72,19 @@ def make_candidates(cloud: PointCloud, centres: int = 128, yaws_deg=DEFAULT_YAWS
 def candidates_at(cloud: PointCloud, indices, yaws_deg=DEFAULT_YAWS_DEG, sponge: SpongeSpec = SpongeSpec(),
                   spec: PressSpec = PressSpec()) -> Candidates:
     """Every yaw at each of ``indices``, without the presses that do not fit."""
-    pairs = [(int(i), np.radians(y)) for i in indices for y in yaws_deg]
-    kept = [(i, y) for i, y in pairs if fits(cloud, i, y, sponge, spec)]
-    if not kept:
-        return Candidates(np.zeros(0, dtype=int), np.zeros(0))
-    idx, yaws = zip(*kept)
-    return Candidates(np.array(idx, dtype=int), np.array(yaws, dtype=float))
+    indices = np.repeat(np.asarray(indices, dtype=int), len(yaws_deg))
+    yaws = np.tile(np.radians(np.asarray(yaws_deg, dtype=float)), len(indices) // max(1, len(yaws_deg)))
+    kept = np.zeros(len(indices), dtype=bool)
+    # ``fits`` for a block of presses at a time: their tool frames in one product.
+    points = cloud.points.astype(float)
+    for begin in range(0, len(indices), 64):
+        block = slice(begin, begin + 64)
+        rotations = tool_rotations(cloud.normals[indices[block]], yaws[block])
+        # (B, N, 3) tool-frame points as one (N, 3) x (3, 3B) product less each contact point's own.
+        local = (points @ rotations.transpose(1, 0, 2).reshape(3, -1)).reshape(len(points), -1, 3).transpose(1, 0, 2)
+        local = local - np.einsum("bj,bjk->bk", points[indices[block]], rotations)[:, None]
+        # Only the points under the footprint matter to ``free_start``: pick those for all at once.
+        half = np.asarray(sponge.size[:2]) / 2 + 0.001
+        under = (np.abs(local[..., 0]) <= half[0]) & (np.abs(local[..., 1]) <= half[1])
+        kept[block] = [free_start(patch[inside], sponge.size, spec) is not None for patch, inside in zip(local, under)]
+    return Candidates(indices[kept], yaws[kept])

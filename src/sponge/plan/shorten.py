@@ -15,7 +15,7 @@ from __future__ import annotations
 import numpy as np
 
 from sponge.plan.cover import reaches
-from sponge.plan.tour import path_length, routing_tour, two_opt
+from sponge.plan.tour import path_length, shortest_tour, two_opt
 
 
 def shorten_tour(strength: np.ndarray, rows, positions: np.ndarray, needed: int, need: float = 1.0, start=None,
@@ -31,7 +31,7 @@ def shorten_tour(strength: np.ndarray, rows, positions: np.ndarray, needed: int,
     """
     strength = np.asarray(strength, dtype=float)
     rows = np.asarray(rows, dtype=int)
-    rows = rows[routing_tour(positions[rows], start)]
+    rows = rows[shortest_tour(positions[rows], start)]
     have = strength[rows].sum(axis=0)
     if int(reaches(have, need).sum()) < needed:
         raise ValueError("the rows given do not cover the points needed")
@@ -58,7 +58,7 @@ def shorten_tour(strength: np.ndarray, rows, positions: np.ndarray, needed: int,
             break
     if not tightened:  # still the routed tour of the start
         return rows
-    routed = rows[routing_tour(positions[rows], start)]
+    routed = rows[shortest_tour(positions[rows], start)]
     return routed if path_length(positions, routed, start) < path_length(positions, rows, start) else rows
 
 

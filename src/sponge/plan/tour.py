@@ -1,4 +1,4 @@
-"""Visiting order of the presses: an open path from an optional start, 2-opt or OR-Tools routing."""
+"""Visiting order of the presses: an open path from an optional start, by 2-opt or near optimal."""
 
 from __future__ import annotations
 
@@ -49,40 +49,35 @@ def two_opt(positions: np.ndarray, start=None, order=None) -> np.ndarray:
     return route[1:] - 1
 
 
-def routing_tour(positions: np.ndarray, start=None, time_limit: float | None = None) -> np.ndarray:
-    """Open path by OR-Tools routing (guided local search, time-limited), polished by 2-opt.
+def shortest_tour(positions: np.ndarray, start=None, time_limit: float | None = None) -> np.ndarray:
+    """Open path through ``positions`` (from ``start`` when given), near optimal, polished by 2-opt.
 
-    The search runs for ``time_limit`` seconds; None: 5 ms per press, 0.05-0.2 s (on random press
-    sets, 20 presses reach the path of a 0.5 s search in 0.1 s, 40-90 presses are within 0.5% of it
-    at 0.2 s).
+    A travelling-salesman tour by ``fast_tsp`` (exact up to 20 nodes, local search beyond) on a
+    closed tour that encodes the open path: without a start, node 0 is a free start at distance 0
+    from every press; with one, a dummy end node is joined to the start at no cost and to every
+    press at a cost C above the longest distance, so that every tour that does not pass from the
+    dummy to the start costs more than the best one that does (a tour that visits both ends of the
+    path from the start saves at most one distance and pays C once more). ``time_limit``: seconds for
+    the local search; None: 20 ms plus 0.2 ms per press (optimal on sets of 18-80 random presses on
+    the built-in dishes, 0.03% above LKH-3 at 150; BENCHMARKS.md).
     """
-    from ortools.constraint_solver import pywrapcp, routing_enums_pb2
+    import fast_tsp
 
     n = len(positions)
     if n < 3:
         return two_opt(positions, start)
     if time_limit is None:
-        time_limit = min(0.2, max(0.05, 0.005 * n))
+        time_limit = 0.02 + 0.0002 * n
     d = _distances(positions, start)
-    # Node n + 1 is the free end: reaching it costs nothing, so the route is an open path.
-    d = np.pad(d, ((0, 1), (0, 1)))
-    scaled = np.round(d * 1e5).astype(np.int64)  # 10 um units
-    manager = pywrapcp.RoutingIndexManager(n + 2, 1, [0], [n + 1])
-    routing = pywrapcp.RoutingModel(manager)
-    callback = routing.RegisterTransitCallback(
-        lambda i, j: int(scaled[manager.IndexToNode(i), manager.IndexToNode(j)]))
-    routing.SetArcCostEvaluatorOfAllVehicles(callback)
-    params = pywrapcp.DefaultRoutingSearchParameters()
-    params.first_solution_strategy = routing_enums_pb2.FirstSolutionStrategy.PATH_CHEAPEST_ARC
-    params.local_search_metaheuristic = routing_enums_pb2.LocalSearchMetaheuristic.GUIDED_LOCAL_SEARCH
-    params.time_limit.FromMilliseconds(max(10, int(time_limit * 1000)))
-    solution = routing.SolveWithParameters(params)
-    if solution is None:
-        return two_opt(positions, start)
-    order, index = [], routing.Start(0)
-    while not routing.IsEnd(index):
-        node = manager.IndexToNode(index)
-        if 1 <= node <= n:
-            order.append(node - 1)
-        index = solution.Value(routing.NextVar(index))
-    return two_opt(positions, start, np.array(order))
+    # fast_tsp takes integer distances up to 65535: the longest becomes 30000 (C at most 30001).
+    scaled = np.round(d * (30000 / max(d.max(), 1e-12))).astype(np.int64)
+    if start is not None:
+        dummy = n + 1
+        scaled = np.pad(scaled, ((0, 1), (0, 1)), constant_values=int(scaled.max()) + 1)
+        scaled[0, dummy] = scaled[dummy, 0] = scaled[dummy, dummy] = 0
+    tour = fast_tsp.find_tour(scaled.tolist(), duration_seconds=time_limit)
+    k = tour.index(0)
+    tour = tour[k:] + tour[:k]  # from node 0 (the start)
+    if start is not None and tour[1] == dummy:  # walk it the other way round: the dummy comes last
+        tour = [0] + tour[1:][::-1]
+    return two_opt(positions, start, np.array([node for node in tour[1:] if node <= n]) - 1)

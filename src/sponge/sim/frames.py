@@ -34,3 +34,23 @@ def tool_rotation(normal, yaw: float) -> np.ndarray:
     spin = np.array([[cy, -sy, 0.0], [sy, cy, 0.0], [0.0, 0.0, 1.0]])
     return base @ spin
 
+
+
+def tool_rotations(normals, yaws) -> np.ndarray:
+    """(K, 3, 3) ``tool_rotation`` of each of K normals and yaws at once (the same numbers)."""
+    n = np.asarray(normals, dtype=float).reshape(-1, 3)
+    n = n / np.linalg.norm(n, axis=1, keepdims=True)
+    yaws = np.broadcast_to(np.asarray(yaws, dtype=float), len(n))
+    axis = np.stack([-n[:, 1], n[:, 0], np.zeros(len(n))], axis=1)  # +Z x n
+    s, c = np.linalg.norm(axis, axis=1), n[:, 2]
+    k = axis / np.where(s < 1e-12, 1.0, s)[:, None]
+    kx = np.zeros((len(n), 3, 3))
+    kx[:, 0, 1], kx[:, 0, 2], kx[:, 1, 2] = -k[:, 2], k[:, 1], -k[:, 0]
+    kx[:, 1, 0], kx[:, 2, 0], kx[:, 2, 1] = k[:, 2], -k[:, 1], k[:, 0]
+    base = np.eye(3) + s[:, None, None] * kx + (1 - c)[:, None, None] * (kx @ kx)
+    straight = s < 1e-12  # the normal is +Z or -Z: no shortest rotation to carry x along
+    base[straight] = np.where((c[straight] > 0)[:, None, None], np.eye(3), np.diag([1.0, -1.0, -1.0]))
+    cy, sy = np.cos(yaws), np.sin(yaws)
+    spin = np.zeros((len(n), 3, 3))
+    spin[:, 0, 0], spin[:, 0, 1], spin[:, 1, 0], spin[:, 1, 1], spin[:, 2, 2] = cy, -sy, sy, cy, 1.0
+    return base @ spin
