@@ -44,6 +44,12 @@ def _positive(value: float, what: str, unit: str) -> float:
     return value
 
 
+def _not_negative(value: float, what: str, unit: str) -> float:
+    if not (_finite(value, what) >= 0):
+        raise SpongeError(f"{what} must be zero or positive ({unit}), got {value}")
+    return value
+
+
 def _points(value: int) -> int:
     if value < 16:
         raise SpongeError(f"--points must be at least 16, got {value}")
@@ -245,7 +251,7 @@ def cmd_plan(args) -> int:
         raise SpongeError("--place moves a --dish; a --cloud is planned where it was scanned")
     settings = PlanSettings(planner=args.planner, target=_target(args.target), centres=args.centres,
                             yaws_deg=_yaws(args.yaws), seed=args.seed,
-                            time_limit=_positive(args.time_limit, "--time-limit", "seconds"),
+                            time_limit=_not_negative(args.time_limit, "--time-limit", "seconds"),
                             confidence=args.confidence, strokes=args.strokes, out_of_reach=args.out_of_reach)
     sponge = SpongeSpec()
     press = PressSpec(force=_positive(args.force, "--force", "newtons"))
@@ -572,8 +578,9 @@ def build_parser() -> argparse.ArgumentParser:
                     "what the slides wipe counts, presses that then add nothing are dropped")
     pl.add_argument("--yaws", default="-45,0,45,90", help="candidate yaws in degrees (default -45,0,45,90)")
     pl.add_argument("--start", help="X,Y,Z: the tool's start position (m), where the tour begins")
-    pl.add_argument("--time-limit", type=float, default=0.3, help="seconds for the integer program (default 0.3; "
-                    "longer finds smaller covers on large dishes)")
+    pl.add_argument("--time-limit", type=float, default=0.0, help="seconds of branch and bound for --planner ilp "
+                    "beside the LP rounding (default 0: none; in 0.3 s it never beat the rounding on the built-in "
+                    "and YCB dishes)")
     pl.add_argument("--force", type=float, default=5.0, help="press force in newtons (default 5)")
     pl.add_argument("--points", type=int, default=2048, help="points in the cloud (default 2048)")
     pl.add_argument("--seed", type=int, default=0)

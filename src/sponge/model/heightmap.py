@@ -57,19 +57,30 @@ def local_patch(points, normals, index: int, yaw: float, half_width: float):
 
 def patch_batch(cloud_points, cloud_normals, indices, yaws, half_width: float):
     """``local_patch`` for a batch of contacts, padded: (B, P, 7) features, (B, P) mask, crops."""
-    rotations = tool_rotations(cloud_normals[np.asarray(indices, dtype=int)], yaws).astype(np.float32)
+    indices = np.asarray(indices, dtype=int)
+    rotations = tool_rotations(cloud_normals[indices], yaws).astype(np.float32)
     points, normals = cloud_points.astype(np.float32), cloud_normals.astype(np.float32)
-    local = (points[None] - points[np.asarray(indices)][:, None]) @ rotations
-    rows, cols = np.nonzero(np.all(np.abs(local) < half_width, axis=2))  # row-major: each patch in cloud order
+    # Every patch's tool frame in one (N, 3) x (3, 3B) product: (N, B, 3) points and normals, each
+    # point less its patch's contact point (batched 3 x 3 products and reductions over an axis of 3
+    # are several times slower in numpy).
+    frames = rotations.transpose(1, 0, 2).reshape(3, -1)
+    local = (points @ frames).reshape(len(points), len(indices), 3) - np.einsum("bj,bjk->bk", points[indices], rotations)
+    inside = (np.abs(local[..., 0]) < half_width) & (np.abs(local[..., 1]) < half_width) & (np.abs(local[..., 2]) < half_width)
+    rows, cols = np.nonzero(inside.T)  # row-major: each patch in cloud order
     counts = np.bincount(rows, minlength=len(rotations))
     slots = np.arange(len(rows)) - np.repeat(np.cumsum(counts) - counts, counts)
     feats = np.zeros((len(rotations), max(1, counts.max(initial=0)), 7), np.float32)
-    xyz = local[rows, cols]
-    feats[rows, slots, :3] = xyz
-    feats[rows, slots, 3:6] = (normals[None] @ rotations)[rows, cols]
-    feats[rows, slots, 6] = (np.abs(xyz[:, 0]) < REACH[0]) & (np.abs(xyz[:, 1]) < REACH[1]) & (xyz[:, 2] > REACH[2])
+    # Gather and scatter through flat indices: numpy indexes by one array many times faster than by two.
+    source = cols * len(indices) + rows
+    xyz = local.reshape(-1, 3)[source]
+    kept = np.empty((len(rows), 7), np.float32)
+    kept[:, :3] = xyz
+    kept[:, 3:6] = (normals @ frames).reshape(-1, 3)[source]
+    kept[:, 6] = (np.abs(xyz[:, 0]) < REACH[0]) & (np.abs(xyz[:, 1]) < REACH[1]) & (xyz[:, 2] > REACH[2])
+    target = rows * feats.shape[1] + slots
+    feats.reshape(-1, 7)[target] = kept
     mask = np.zeros(feats.shape[:2], bool)
-    mask[rows, slots] = True
+    mask.reshape(-1)[target] = True
     return feats, mask, np.split(cols, np.cumsum(counts)[:-1])
 
 

@@ -108,7 +108,8 @@ def ilp_cover(matrix: np.ndarray, target: float | None = 1.0, time_limit: float 
     the bound and for a cover rounded from its solution (``rounded_cover``), and the branch and bound
     gets what is left of ``time_limit``; without it the branch and bound gets all of it and the bound
     is only its dual bound (None if it proved nothing), so that a caller can solve the relaxation
-    beside it. The fewest presses of greedy, the rounding and the branch and bound win.
+    beside it. The fewest presses of greedy, the rounding and the branch and bound win. A
+    ``time_limit`` of 0 runs no branch and bound.
     ``program``: ``cover_program`` of the same arguments, when the caller has it.
     """
     began = time.perf_counter()
@@ -121,15 +122,16 @@ def ilp_cover(matrix: np.ndarray, target: float | None = 1.0, time_limit: float 
         relaxation = lp_relaxation(matrix, target, need, program)
         bound = relaxation.bound
         covers.append(rounded_cover(matrix, relaxation, target, need).rows)
-    remaining = max(0.05, time_limit - (time.perf_counter() - began))
-    result = optimize.milp(**program, options={"time_limit": remaining, "disp": False})
-    dual = getattr(result, "mip_dual_bound", None)
-    if dual is not None and np.isfinite(dual) and dual > 1e-6:
-        bound = max(bound or 0, math.ceil(dual - 1e-6))
-    if result.x is not None:
-        chosen = np.flatnonzero(result.x[:strength.shape[0]] > 0.5)
-        if covered_by(strength, chosen, need).sum() >= needed:
-            covers.append(chosen)
+    if time_limit > 0:
+        remaining = max(0.05, time_limit - (time.perf_counter() - began))
+        result = optimize.milp(**program, options={"time_limit": remaining, "disp": False})
+        dual = getattr(result, "mip_dual_bound", None)
+        if dual is not None and np.isfinite(dual) and dual > 1e-6:
+            bound = max(bound or 0, math.ceil(dual - 1e-6))
+        if result.x is not None:
+            chosen = np.flatnonzero(result.x[:strength.shape[0]] > 0.5)
+            if covered_by(strength, chosen, need).sum() >= needed:
+                covers.append(chosen)
     rows = fewest(covers)
     return Cover(rows, covered_by(strength, rows, need), bound, bound is not None and len(rows) <= bound,
                  time.perf_counter() - began)

@@ -35,7 +35,9 @@ class PlanSettings:
         centres: Farthest-point-sampled candidate points (each with every yaw in ``yaws_deg``).
         yaws_deg: Candidate yaws (degrees); the sponge is symmetric under a half turn.
         n_sets: Random covers tried by the paper planner.
-        time_limit: Seconds for the integer program (the best cover found is kept).
+        time_limit: Seconds of branch and bound for the integer program, beside the LP's rounding (the
+            best cover found is kept); 0: none (in 0.3 s it found no cover as small as the rounding's
+            on the built-in and YCB dishes, and held up the plate's plan by 0.25 s).
         seed: Seeds the candidate sampling and the paper planner.
         fill_gaps: Add candidates centred on the points no candidate covers (one more round of
             predictions; off for the oracle, whose every prediction is a simulated press).
@@ -59,7 +61,7 @@ class PlanSettings:
     centres: int = 128
     yaws_deg: tuple = DEFAULT_YAWS_DEG
     n_sets: int = 50
-    time_limit: float = 0.3
+    time_limit: float = 0.0
     seed: int = 0
     confidence: float | None = None
     fill_gaps: bool = True
