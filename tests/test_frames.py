@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 from conftest import random_upward_normal
 
-from sponge.sim.frames import tool_rotation, tool_rotations
+from sponge.sim.frames import in_frames, tool_rotation, tool_rotations
 
 
 def test_tool_rotation_is_a_frame_on_the_normal():
@@ -35,3 +35,11 @@ def test_tool_rotations_of_many_are_each_tool_rotation():
     many = tool_rotations(normals, yaws)
     assert many.shape == (50, 3, 3)
     assert np.allclose(many, [tool_rotation(n, y) for n, y in zip(normals, yaws)], atol=1e-12)
+
+
+def test_in_frames_is_each_frame_product():
+    rng = np.random.default_rng(6)
+    vectors, rotations = rng.normal(size=(40, 3)), tool_rotations(rng.normal(size=(7, 3)), rng.uniform(-3, 3, 7))
+    framed = in_frames(vectors, rotations)
+    assert framed.shape == (40, 7, 3)
+    assert np.allclose(framed, np.stack([vectors @ r for r in rotations], axis=1), atol=1e-12)

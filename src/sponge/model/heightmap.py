@@ -30,7 +30,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from sponge.sim.frames import tool_rotations
+from sponge.sim.frames import in_frames, tool_rotations
 
 HEIGHT_SCALE = 0.04  # m: heights are divided by this before they enter the network
 GRID_CHANNELS = 8  # occupied, count / 4, top, lowest and mean height, mean normal (x, y, z)
@@ -60,11 +60,10 @@ def patch_batch(cloud_points, cloud_normals, indices, yaws, half_width: float):
     indices = np.asarray(indices, dtype=int)
     rotations = tool_rotations(cloud_normals[indices], yaws).astype(np.float32)
     points, normals = cloud_points.astype(np.float32), cloud_normals.astype(np.float32)
-    # Every patch's tool frame in one (N, 3) x (3, 3B) product: (N, B, 3) points and normals, each
-    # point less its patch's contact point (batched 3 x 3 products and reductions over an axis of 3
-    # are several times slower in numpy).
-    frames = rotations.transpose(1, 0, 2).reshape(3, -1)
-    local = (points @ frames).reshape(len(points), len(indices), 3) - np.einsum("bj,bjk->bk", points[indices], rotations)
+    # (N, B, 3) points in every patch's tool frame, each less its patch's contact point (batched
+    # 3 x 3 products and reductions over an axis of 3 are several times slower in numpy).
+    local = in_frames(points, rotations)
+    local -= local[indices, np.arange(len(indices))][None]
     inside = (np.abs(local[..., 0]) < half_width) & (np.abs(local[..., 1]) < half_width) & (np.abs(local[..., 2]) < half_width)
     rows, cols = np.nonzero(inside.T)  # row-major: each patch in cloud order
     counts = np.bincount(rows, minlength=len(rotations))
@@ -75,7 +74,7 @@ def patch_batch(cloud_points, cloud_normals, indices, yaws, half_width: float):
     xyz = local.reshape(-1, 3)[source]
     kept = np.empty((len(rows), 7), np.float32)
     kept[:, :3] = xyz
-    kept[:, 3:6] = (normals @ frames).reshape(-1, 3)[source]
+    kept[:, 3:6] = in_frames(normals, rotations).reshape(-1, 3)[source]
     kept[:, 6] = (np.abs(xyz[:, 0]) < REACH[0]) & (np.abs(xyz[:, 1]) < REACH[1]) & (xyz[:, 2] > REACH[2])
     target = rows * feats.shape[1] + slots
     feats.reshape(-1, 7)[target] = kept

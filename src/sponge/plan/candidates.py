@@ -7,7 +7,7 @@ import dataclasses
 import numpy as np
 
 from sponge.perception.camera import PointCloud
-from sponge.sim.frames import tool_rotation, tool_rotations
+from sponge.sim.frames import in_frames, tool_rotation, tool_rotations
 from sponge.sim.press import PressSpec, free_start
 from sponge.sim.sponge_body import SpongeSpec
 
@@ -80,9 +80,9 @@ def candidates_at(cloud: PointCloud, indices, yaws_deg=DEFAULT_YAWS_DEG, sponge:
     for begin in range(0, len(indices), 64):
         block = slice(begin, begin + 64)
         rotations = tool_rotations(cloud.normals[indices[block]], yaws[block])
-        # (B, N, 3) tool-frame points as one (N, 3) x (3, 3B) product less each contact point's own.
-        local = (points @ rotations.transpose(1, 0, 2).reshape(3, -1)).reshape(len(points), -1, 3).transpose(1, 0, 2)
-        local = local - np.einsum("bj,bjk->bk", points[indices[block]], rotations)[:, None]
+        # (B, N, 3) tool-frame points, each less its press's contact point.
+        local = in_frames(points, rotations)
+        local = (local - local[indices[block], np.arange(len(rotations))][None]).transpose(1, 0, 2)
         # Only the points under the footprint matter to ``free_start``: pick those for all at once.
         half = np.asarray(sponge.size[:2]) / 2 + 0.001
         under = (np.abs(local[..., 0]) <= half[0]) & (np.abs(local[..., 1]) <= half[1])
