@@ -13,7 +13,7 @@ from sponge.model.measured import MeasuredWhereKnown
 from sponge.model.rigid import RigidFootprint
 from sponge.perception.camera import capture
 from sponge.perception.cloud_io import cloud_from_points
-from sponge.plan.candidates import fits
+from sponge.plan.candidates import candidates_at, fits
 from sponge.plan.cover import (check_reachable, covered_by, greedy_cover, ilp_cover, lp_relaxation,
                                needed_points, random_covers, rounded_cover)
 from sponge.plan.plan_file import cloud_from_record, plan_record, read_plan, write_json
@@ -131,6 +131,17 @@ def test_shortest_tour_beats_two_opt_on_a_larger_set():
     order = shortest_tour(positions, start)
     assert sorted(order) == list(range(60))
     assert path_length(positions, order, start) < path_length(positions, two_opt(positions, start), start)
+
+
+def test_candidates_keep_exactly_the_presses_that_fit():
+    cloud = capture(make_dish("pan"), 1024)  # a pan's wall leaves no room for some presses
+    centres = np.arange(0, 1024, 16)
+    candidates = candidates_at(cloud, centres, (-45.0, 0.0, 45.0, 90.0))
+    expected = [(i, np.radians(y)) for i in centres for y in (-45.0, 0.0, 45.0, 90.0)
+                if fits(cloud, int(i), np.radians(y))]
+    assert 0 < len(expected) < 4 * len(centres)
+    assert candidates.indices.tolist() == [i for i, _ in expected]
+    assert candidates.yaws == pytest.approx([y for _, y in expected])
 
 
 def test_shorten_drops_a_redundant_press_and_swaps_a_far_one_for_its_near_twin():

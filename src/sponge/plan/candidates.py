@@ -71,12 +71,12 @@ def make_candidates(cloud: PointCloud, centres: int = 128, yaws_deg=DEFAULT_YAWS
 
 def candidates_at(cloud: PointCloud, indices, yaws_deg=DEFAULT_YAWS_DEG, sponge: SpongeSpec = SpongeSpec(),
                   spec: PressSpec = PressSpec()) -> Candidates:
-    """Every yaw at each of ``indices``, without the presses that do not fit."""
-    indices = np.repeat(np.asarray(indices, dtype=int), len(yaws_deg))
-    yaws = np.tile(np.radians(np.asarray(yaws_deg, dtype=float)), len(indices) // max(1, len(yaws_deg)))
+    """Every yaw at each of ``indices``, without the presses that do not fit (``fits``, many at once)."""
+    centres, yaws_rad = np.asarray(indices, dtype=int), np.radians(np.asarray(yaws_deg, dtype=float))
+    indices, yaws = np.repeat(centres, len(yaws_rad)), np.tile(yaws_rad, len(centres))
     kept = np.zeros(len(indices), dtype=bool)
-    # ``fits`` for a block of presses at a time: their tool frames in one product.
     points = cloud.points.astype(float)
+    half = np.asarray(sponge.size[:2]) / 2 + 0.001  # ``free_start``'s footprint
     for begin in range(0, len(indices), 64):
         block = slice(begin, begin + 64)
         rotations = tool_rotations(cloud.normals[indices[block]], yaws[block])
@@ -84,7 +84,6 @@ def candidates_at(cloud: PointCloud, indices, yaws_deg=DEFAULT_YAWS_DEG, sponge:
         local = in_frames(points, rotations)
         local = (local - local[indices[block], np.arange(len(rotations))][None]).transpose(1, 0, 2)
         # Only the points under the footprint matter to ``free_start``: pick those for all at once.
-        half = np.asarray(sponge.size[:2]) / 2 + 0.001
         under = (np.abs(local[..., 0]) <= half[0]) & (np.abs(local[..., 1]) <= half[1])
         kept[block] = [free_start(patch[inside], sponge.size, spec) is not None for patch, inside in zip(local, under)]
     return Candidates(indices[kept], yaws[kept])

@@ -58,8 +58,8 @@ def shortest_tour(positions: np.ndarray, start=None, time_limit: float | None = 
     press at a cost C above the longest distance, so that every tour that does not pass from the
     dummy to the start costs more than the best one that does (a tour that visits both ends of the
     path from the start saves at most one distance and pays C once more). ``time_limit``: seconds for
-    the local search; None: 20 ms plus 0.2 ms per press (optimal on sets of 18-80 random presses on
-    the built-in dishes, 0.03% above LKH-3 at 150; BENCHMARKS.md).
+    the local search; None: 20 ms plus 0.2 ms per press (on random sets of 18-150 presses on the
+    built-in dishes the shortest path of every method tried, within 0.03% of LKH-3; BENCHMARKS.md).
     """
     import fast_tsp
 

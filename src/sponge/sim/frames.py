@@ -35,7 +35,6 @@ def tool_rotation(normal, yaw: float) -> np.ndarray:
     return base @ spin
 
 
-
 def tool_rotations(normals, yaws) -> np.ndarray:
     """(K, 3, 3) ``tool_rotation`` of each of K normals and yaws at once (the same numbers)."""
     n = np.asarray(normals, dtype=float).reshape(-1, 3)
