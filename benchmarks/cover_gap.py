@@ -3,7 +3,8 @@
 Usage: python benchmarks/cover_gap.py [--dish bowl] [--target 0.98] [--seconds 600] [--integral-points]
 
 Builds the planner's candidates and coverage matrix for a built-in dish (bundled model at its
-threshold), then prints the LP bound, the cover ``ilp_cover`` finds in its default 0.3 s, and what
+threshold), then prints the LP bound, the cover the ILP planner picks (``ilp_cover`` with the
+planner's default branch-and-bound time, 0 s: the smaller of greedy's and the LP rounding's), and what
 HiGHS reaches with ``--seconds``: its best cover and its proven lower (dual) bound. Where the dual
 bound exceeds 1.05 x the LP bound, no cover is within 5% of the LP bound.
 """
@@ -40,9 +41,9 @@ def main():
     matrix = (model.predict(cloud, candidates.indices, candidates.yaws) >= model.threshold).astype(float)
     program = cover_program(matrix, args.target, 1.0)
     bound = lp_relaxation(matrix, args.target, 1.0, program).bound
-    quick = ilp_cover(matrix, args.target, program=program)
+    quick = ilp_cover(matrix, args.target, settings.time_limit, program=program)
     print(f"# {args.dish}: {matrix.shape[0]} candidates x {matrix.shape[1]} points, target {args.target}")
-    print(f"LP bound {bound}, ilp_cover (0.3 s) {len(quick.rows)} presses")
+    print(f"LP bound {bound}, the ILP planner's cover ({settings.time_limit:g} s of branch and bound) {len(quick.rows)} presses")
     if args.integral_points:
         program = {**program, "integrality": np.ones_like(program["integrality"])}
     began = time.perf_counter()
