@@ -317,6 +317,8 @@ def test_strokes_make_the_presses_between_two_ends_of_a_straight_line_redundant(
         (["--dish", "bowl", "--crop", "0,0,0,1,1,1"], "describe a --cloud"),
         (["--cloud", "x.npy", "--place", "0,0,0,0"], "--place moves a --dish"),
         (["--dish", "bowl", "--planner", "paper", "--strokes"], "--strokes needs"),
+        (["--dish", "bowl", "--time-limit", "-1"], "--time-limit must be zero or positive"),
+        (["--dish", "bowl", "--time-limit", "nan"], "--time-limit"),
     ],
 )
 def test_plan_bad_input_is_one_line_and_exit_2(capsys, tmp_path, args, needle):
