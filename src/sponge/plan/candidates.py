@@ -8,7 +8,7 @@ import numpy as np
 
 from sponge.perception.camera import PointCloud
 from sponge.sim.frames import in_frames, tool_rotation, tool_rotations
-from sponge.sim.press import PressSpec, free_start
+from sponge.sim.press import PressSpec, footprint_half_extents, free_start
 from sponge.sim.sponge_body import SpongeSpec
 
 # Four orientations cover the sponge's half-turn symmetry evenly (yaw and yaw + 180 deg are one press).
@@ -76,7 +76,7 @@ def candidates_at(cloud: PointCloud, indices, yaws_deg=DEFAULT_YAWS_DEG, sponge:
     indices, yaws = np.repeat(centres, len(yaws_rad)), np.tile(yaws_rad, len(centres))
     kept = np.zeros(len(indices), dtype=bool)
     points = cloud.points.astype(float)
-    half = np.asarray(sponge.size[:2]) / 2 + 0.001  # ``free_start``'s footprint
+    half = footprint_half_extents(sponge.size)
     for begin in range(0, len(indices), 64):
         block = slice(begin, begin + 64)
         rotations = tool_rotations(cloud.normals[indices[block]], yaws[block])

@@ -152,6 +152,11 @@ def start_height(scene: PressScene, rotation: np.ndarray, translation: np.ndarra
     return free_start(scene.surface_points @ rotation.T + translation, scene.sponge.size, spec)
 
 
+def footprint_half_extents(sponge_size) -> np.ndarray:
+    """Half length and half width of the patch under the sponge that ``free_start`` clears (1 mm margin)."""
+    return np.asarray(sponge_size[:2]) / 2 + 0.001
+
+
 def free_start(points: np.ndarray, sponge_size, spec: PressSpec = PressSpec()) -> float | None:
     """First collision-free height for the sponge's bottom face above the origin, or None.
 
@@ -163,7 +168,7 @@ def free_start(points: np.ndarray, sponge_size, spec: PressSpec = PressSpec()) -
     near its point, as a robot's would. Works on a camera cloud as well as on mesh samples, which
     makes it the planner's cheap feasibility test.
     """
-    half = np.asarray(sponge_size[:2]) / 2 + 0.001
+    half = footprint_half_extents(sponge_size)
     heights = points[np.all(np.abs(points[:, :2]) <= half, axis=1), 2]
     box = spec.clearance + sponge_size[2]
     height = 0.0
