@@ -133,6 +133,14 @@ def test_shortest_tour_beats_two_opt_on_a_larger_set():
     assert path_length(positions, order, start) < path_length(positions, two_opt(positions, start), start)
 
 
+def test_shortest_tour_without_a_start_is_the_same_every_time():
+    # Its search picks either way round at random; a plan must not (sliding covers differently).
+    rng = np.random.default_rng(5)
+    positions = rng.uniform(0, 0.3, (60, 3))
+    orders = {tuple(shortest_tour(positions)) for _ in range(8)}
+    assert len(orders) == 1
+
+
 def test_candidates_keep_exactly_the_presses_that_fit():
     cloud = capture(make_dish("pan"), 1024)  # a pan's wall leaves no room for some presses
     centres = np.arange(0, 1024, 16)

@@ -80,4 +80,8 @@ def shortest_tour(positions: np.ndarray, start=None, time_limit: float | None = 
     tour = tour[k:] + tour[:k]  # from node 0 (the start)
     if start is not None and tour[1] == dummy:  # walk it the other way round: the dummy comes last
         tour = [0] + tour[1:][::-1]
+    if start is None and tour[1] > tour[-1]:
+        # Either way round is as long; fast_tsp's search picks one at random, and which way the
+        # sponge slides changes what a sliding execution covers, so plans must pick the same one.
+        tour = [0] + tour[1:][::-1]
     return two_opt(positions, start, np.array([node for node in tour[1:] if node <= n]) - 1)
