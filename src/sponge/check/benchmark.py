@@ -207,7 +207,7 @@ def _run_placement(spec: BenchmarkSpec, dish_name: str, base: Dish, k: int, todo
                   passes=wiped.passes, first_pass_coverage=round(wiped.coverage_after[0], 5),
                   first_pass_waypoints=int((wiped.pass_of == 0).sum()),
                   first_pass_path_m=round(path_length(cloud.points, wiped.indices[wiped.pass_of == 0]), 4),
-                  repair_presses=int(run.repaired.sum())))
+                  repair_presses=int(run.repaired.sum()), deferred_presses=int(run.deferred.sum())))
 
 
 _WORKER_MODELS: dict = {}

@@ -17,9 +17,9 @@ from sponge.exceptions import InputError
 from sponge.geometry.dishes import Dish, dish_from_source
 from sponge.perception.camera import PointCloud
 from sponge.sim.labels import LabelRule
-from sponge.sim.press import PressResult, PressSpec, press
+from sponge.sim.press import PressResult, PressSpec, blocked_from_above, press
 from sponge.sim.scene import PressScene, SimSpec
-from sponge.sim.slide import SurfaceGraph
+from sponge.sim.slide import SurfaceGraph, slide_lifts
 from sponge.sim.slide import slide as slide_to
 from sponge.sim.sponge_body import SpongeSpec
 
@@ -40,6 +40,8 @@ class Execution:
         yaws: (W,) float yaw (radians) of the press that counted (the plan's, or a retry's).
         indices: (W,) int cloud indices of the presses, in the order pressed.
         repaired: (W,) bool presses added while executing (``execute(repair=...)``), not in the plan.
+        deferred: (W,) bool presses made after the plan's next one, reached by sliding from it,
+            because from above they had no room (``execute(slide=True)``).
     """
 
     contact: np.ndarray
@@ -53,6 +55,7 @@ class Execution:
     yaws: np.ndarray
     indices: np.ndarray
     repaired: np.ndarray
+    deferred: np.ndarray
 
     @property
     def covered(self) -> np.ndarray:
@@ -72,11 +75,13 @@ class Execution:
                                  "slide_failure": self.slide_failures[k], "retries": int(self.retries[k]),
                                  "yaw_deg": round(float(np.degrees(self.yaws[k])), 3),
                                  "cloud_index": int(self.indices[k]), "repair": bool(self.repaired[k]),
+                                 "deferred": bool(self.deferred[k]),
                                  "new_points": int((touched & ~seen).sum())})
             seen |= touched
         return {"coverage": round(self.coverage, 6), "waypoints": int(len(self.contact)),
                 "failed_presses": int((~self.converged).sum()), "path_length_m": round(self.path_length, 5),
                 "retried_presses": int((self.retries > 0).sum()), "repair_presses": int(self.repaired.sum()),
+                "deferred_presses": int(self.deferred.sum()),
                 "press_coverage": round(float(self.contact.any(axis=0).mean()), 6) if len(self.contact) else 0.0,
                 "wall_time_s": round(self.wall_time, 2), "per_waypoint": per_waypoint}
 
@@ -112,6 +117,9 @@ def execute(dish: Dish, cloud: PointCloud, indices, yaws, sponge: SpongeSpec = S
     counts toward coverage. With ``retries`` a press that fails (its force does not settle, it is
     blocked, ...: what a robot's force control notices) is lifted and pressed again at the same point
     turned by ``RETRY_TURNS_DEG``, at most ``retries`` times; the first that converges counts.
+    When sliding, a press that would start from above (the slide to it lifts, or the press before
+    failed) where it has no room at any yaw it may be tried at is made after the next press instead,
+    reached by a slide from there (once; ``Execution.deferred``).
     ``repair(made, clean, remaining) -> [(position, index, yaw), ...]`` is asked after every press
     (``made``: the presses so far as (indices, yaws, contact maps), ``clean``: (N,) bool touched so
     far, ``remaining``: the (index, yaw) pairs still to press) for presses to add, each before
@@ -122,15 +130,26 @@ def execute(dish: Dish, cloud: PointCloud, indices, yaws, sponge: SpongeSpec = S
                          f"{', '.join(f'{t:+g}' for t in RETRY_TURNS_DEG)} degrees), got {retries}")
     began = time.perf_counter()
     scene = PressScene(dish, sponge, sim)
-    queue = [(int(i), float(y), False) for i, y in zip(indices, yaws)]
+    queue = [(int(i), float(y), False, False) for i, y in zip(indices, yaws)]  # index, yaw, repaired, deferred
     contact, swept, converged, tries, used_yaws, failures, slide_failures = [], [], [], [], [], [], []
     clean = np.zeros(len(cloud), dtype=bool)
     length = 0.0
     previous: PressResult | None = None
     graph = SurfaceGraph(cloud) if slide else None
+    turns = np.radians([0.0, *RETRY_TURNS_DEG[:retries]])
+
+    def no_room_from_above(index: int, yaw: float) -> bool:
+        if not all(blocked_from_above(scene, cloud, index, yaw + t, spec) for t in turns):
+            return False
+        return (previous is None or not previous.converged
+                or bool(slide_lifts(scene, graph, previous.index, previous.yaw, index, yaw, speed)))
+
     k = 0
     while k < len(queue):
-        index, yaw, _ = queue[k]
+        index, yaw, _, deferred = queue[k]
+        if slide and not deferred and k + 1 < len(queue) and no_room_from_above(index, yaw):
+            queue[k], queue[k + 1] = queue[k + 1], (index, yaw, queue[k][2], True)
+            continue
         if slide and previous is not None and previous.converged:
             moved = slide_to(scene, cloud, previous.index, previous.yaw, index, yaw, spec, rule, speed, graph=graph)
             result, on_the_way = moved.arrival, moved.swept
@@ -160,13 +179,14 @@ def execute(dish: Dish, cloud: PointCloud, indices, yaws, sponge: SpongeSpec = S
             made = (np.array([q[0] for q in queue[:k]]), np.array(used_yaws), np.array(contact))
             added = sorted(repair(made, clean, [q[:2] for q in queue[k:]]), key=lambda a: a[0])
             for shift, (position, i, y) in enumerate(added):
-                queue.insert(k + position + shift, (int(i), float(y), True))
+                queue.insert(k + position + shift, (int(i), float(y), True, False))
     count = len(queue)
     shape = (count, len(cloud))
     return Execution(np.array(contact, dtype=bool).reshape(shape), np.array(converged, dtype=bool), failures, length,
                      time.perf_counter() - began, np.array(swept, dtype=bool).reshape(shape), slide_failures,
                      np.array(tries, dtype=int), np.array(used_yaws, dtype=float),
-                     np.array([q[0] for q in queue], dtype=int), np.array([q[2] for q in queue], dtype=bool))
+                     np.array([q[0] for q in queue], dtype=int), np.array([q[2] for q in queue], dtype=bool),
+                     np.array([q[3] for q in queue], dtype=bool))
 
 
 def execute_record(record: dict, slide: bool = False, retries: int = 0) -> Execution:

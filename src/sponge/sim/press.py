@@ -152,6 +152,14 @@ def start_height(scene: PressScene, rotation: np.ndarray, translation: np.ndarra
     return free_start(scene.surface_points @ rotation.T + translation, scene.sponge.size, spec)
 
 
+def blocked_from_above(scene: PressScene, cloud: PointCloud, index: int, yaw: float,
+                       spec: PressSpec = PressSpec()) -> bool:
+    """Whether a press at cloud point ``index`` and ``yaw`` has no free start (``press`` would fail
+    "blocked"), found without touching the scene's state (a settled press stays settled)."""
+    _, dish_rotation, dish_translation = press_frame(cloud.points[index], cloud.normals[index], yaw)
+    return start_height(scene, dish_rotation, dish_translation, spec) is None
+
+
 def footprint_half_extents(sponge_size) -> np.ndarray:
     """Half length and half width of the patch under the sponge that ``free_start`` clears (1 mm margin)."""
     return np.asarray(sponge_size[:2]) / 2 + 0.001

@@ -107,9 +107,37 @@ def slide_course(graph: SurfaceGraph, start: int, start_yaw: float, end: int, en
     return Course(points, normals, start_yaw + turn * np.linspace(0.0, 1.0, len(points)), lifted)
 
 
+def turning_gently(course: Course, max_turn_deg: float) -> Course:
+    """``course`` with its steps split so that the tool turns by at most ``max_turn_deg`` a step.
+
+    The normals jump where the course's smoothed normals meet the press frames' own at its ends
+    (up to 25 deg on a bowl's wall in one step), and a slide between two yaws at one point turns by
+    up to 90 deg in one: the pressed sponge cannot follow such a step (its nodes fly off), so the
+    tool turns there over as many steps as it needs, nearly in place.
+    """
+    normals, yaws = course.normals, course.yaws
+    tilt = np.degrees(np.arccos(np.clip(np.sum(normals[1:] * normals[:-1], axis=1), -1, 1)))
+    spin = np.degrees(np.abs(np.diff(yaws)))
+    pieces = np.maximum(1, np.ceil(np.maximum(tilt, spin) / max_turn_deg)).astype(int)
+    at = np.concatenate([[0.0]] + [k + np.arange(1, p + 1) / p for k, p in enumerate(pieces)])
+    steps = np.arange(len(yaws))
+    points = np.stack([np.interp(at, steps, course.points[:, i]) for i in range(3)], axis=1)
+    normals = np.stack([np.interp(at, steps, normals[:, i]) for i in range(3)], axis=1)
+    return Course(points, normals / np.linalg.norm(normals, axis=1, keepdims=True), np.interp(at, steps, yaws),
+                  course.lifted)
+
+
+def slide_lifts(scene: PressScene, graph: SurfaceGraph, start: int, start_yaw: float, end: int, end_yaw: float,
+                speed: float = 0.05, max_bend_deg: float = 45.0) -> str:
+    """Why ``slide`` with these arguments would lift off and press afresh ("" when it slides)."""
+    spacing = speed * scene.model.opt.timestep
+    return slide_course(graph, start, start_yaw, end, end_yaw, spacing, max_bend_deg).lifted
+
+
 def slide(scene: PressScene, cloud: PointCloud, start: int, start_yaw: float, end: int, end_yaw: float,
           spec: PressSpec = PressSpec(), rule: LabelRule = LabelRule(), speed: float = 0.05,
-          label_spacing: float = 0.002, max_bend_deg: float = 45.0, graph: SurfaceGraph | None = None) -> SlideResult:
+          label_spacing: float = 0.002, max_bend_deg: float = 45.0, max_turn_deg: float | None = 0.5,
+          graph: SurfaceGraph | None = None) -> SlideResult:
     """Slide from the press at (start, start_yaw), which ``scene`` holds settled, to (end, end_yaw).
 
     The tool follows ``slide_course``; a course that lifts is flown over and pressed afresh.
@@ -117,6 +145,7 @@ def slide(scene: PressScene, cloud: PointCloud, start: int, start_yaw: float, en
     Args:
         speed: Tool speed over the surface (m/s).
         label_spacing: Contact is labelled every this many metres of path.
+        max_turn_deg: The tool turns by at most this much a step (``turning_gently``; None: no limit).
         graph: The cloud's ``SurfaceGraph``, when the caller slides over the same cloud many times.
     """
     began = time.perf_counter()
@@ -127,6 +156,8 @@ def slide(scene: PressScene, cloud: PointCloud, start: int, start_yaw: float, en
         arrival = press(scene, cloud, end, end_yaw, spec, rule)
         return SlideResult(np.zeros(len(cloud), dtype=bool), arrival, course.lifted,
                            float(np.linalg.norm(cloud.points[end] - cloud.points[start])))
+    if max_turn_deg is not None:
+        course = turning_gently(course, max_turn_deg)
     points, normals, yaws, length = course.points, course.normals, course.yaws, course.length
     label_every = max(1, int(round(label_spacing / (speed * dt))))
     swept = np.zeros(len(cloud), dtype=bool)
