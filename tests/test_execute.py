@@ -209,3 +209,57 @@ def test_benchmark_bad_input_is_one_line_and_exit_2(capsys, tmp_path, args, need
     err = capsys.readouterr().err
     assert needle in err and len(err.strip().splitlines()) == 1
     assert not (tmp_path / "b").exists()
+
+
+def test_a_course_is_split_so_the_tool_never_turns_more_than_the_limit_a_step():
+    from sponge.sim.slide import Course, turning_gently
+
+    tilt = np.radians(40.0)  # the end normal jumps 40 deg, the yaw turns 90 deg over two steps
+    course = Course(points=np.array([[0.0, 0, 0], [0.001, 0, 0], [0.002, 0, 0]]),
+                    normals=np.array([[0.0, 0, 1], [0.0, 0, 1], [np.sin(tilt), 0, np.cos(tilt)]]),
+                    yaws=np.array([0.0, np.pi / 4, np.pi / 2]), lifted="")
+    gentle = turning_gently(course, 0.5)
+    tilts = np.degrees(np.arccos(np.clip(np.sum(gentle.normals[1:] * gentle.normals[:-1], axis=1), -1, 1)))
+    assert tilts.max() <= 0.5 + 1e-9 and np.degrees(np.abs(np.diff(gentle.yaws))).max() <= 0.5 + 1e-9
+    assert len(gentle.points) >= 80 + 90  # 40 deg of tilt and 45 deg of spin at 0.5 deg a step at least
+    for field in ("points", "normals", "yaws"):
+        assert np.allclose(getattr(gentle, field)[[0, -1]], getattr(course, field)[[0, -1]])
+    assert gentle.length == pytest.approx(course.length)
+    assert np.allclose(np.linalg.norm(gentle.normals, axis=1), 1.0)
+
+
+def test_the_pressed_sponge_turns_in_place_on_a_bowls_wall_and_settles():
+    # Two presses at one point a quarter turn apart: turned in one step the sheared sponge's force
+    # did not settle ("pressed again"); turned half a degree a step it arrives settled.
+    from sponge.sim.press import press
+    from sponge.sim.scene import PressScene
+    from sponge.sim.slide import slide
+
+    dish = make_dish("bowl")
+    cloud = capture(dish, 1024)
+    scene = PressScene(dish)
+    point = cloud.nearest([0.05, 0.0, 0.0])
+    assert press(scene, cloud, point, 0.0).converged
+    turned = slide(scene, cloud, point, 0.0, point, np.pi / 2)
+    assert turned.failure == "" and turned.arrival.converged
+    assert np.cos(2 * (turned.arrival.yaw - np.pi / 2)) == pytest.approx(1.0)  # a half turn is the same sponge
+    assert turned.length == 0.0
+
+
+def test_a_press_with_no_room_from_above_is_reached_from_the_next_one_when_sliding():
+    from sponge.sim.press import blocked_from_above
+    from sponge.sim.scene import PressScene
+
+    dish = make_dish("pan")
+    cloud = capture(dish, 1024)
+    wall = 28  # on the pan's wall, facing the middle: no press fits there from above at any yaw tried
+    assert all(blocked_from_above(PressScene(dish), cloud, wall, np.radians(y)) for y in (0.0, 45.0, -45.0))
+    floor = [cloud.nearest([-0.03, 0.03, 0.0]), cloud.nearest([0.03, 0.03, 0.0])]
+    # First in the plan, nothing slides to it: pressed from above, it fails whatever the turn.
+    pressed = execute(dish, cloud, [wall, *floor], [0.0, 0.0, 0.0], retries=2)
+    assert pressed.indices.tolist() == [wall, *floor] and not pressed.deferred.any()
+    assert pressed.failures[0].startswith("blocked") and pressed.retries[0] == 2
+    slid = execute(dish, cloud, [wall, *floor], [0.0, 0.0, 0.0], slide=True, retries=2)
+    assert slid.indices.tolist() == [floor[0], wall, floor[1]] and slid.deferred.tolist() == [False, True, False]
+    assert slid.converged[0] and slid.summary()["deferred_presses"] == 1
+    assert slid.slide_failures[1] != "" or slid.converged[1]  # a slide took it there (or tried)
