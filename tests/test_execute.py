@@ -253,7 +253,8 @@ def test_a_press_with_no_room_from_above_is_reached_from_the_next_one_when_slidi
     dish = make_dish("pan")
     cloud = capture(dish, 1024)
     wall = 28  # on the pan's wall, facing the middle: no press fits there from above at any yaw tried
-    assert all(blocked_from_above(PressScene(dish), cloud, wall, np.radians(y)) for y in (0.0, 45.0, -45.0))
+    scene = PressScene(dish)
+    assert all(blocked_from_above(scene, cloud, wall, np.radians(y)) for y in (0.0, 45.0, -45.0))
     floor = [cloud.nearest([-0.03, 0.03, 0.0]), cloud.nearest([0.03, 0.03, 0.0])]
     # First in the plan, nothing slides to it: pressed from above, it fails whatever the turn.
     pressed = execute(dish, cloud, [wall, *floor], [0.0, 0.0, 0.0], retries=2)

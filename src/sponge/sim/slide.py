@@ -127,11 +127,16 @@ def turning_gently(course: Course, max_turn_deg: float) -> Course:
                   course.lifted)
 
 
+def _stepped_course(scene: PressScene, graph: SurfaceGraph, start: int, start_yaw: float, end: int, end_yaw: float,
+                    speed: float, max_bend_deg: float) -> Course:
+    """The course of ``slide``: one point per physics step at ``speed``."""
+    return slide_course(graph, start, start_yaw, end, end_yaw, speed * scene.model.opt.timestep, max_bend_deg)
+
+
 def slide_lifts(scene: PressScene, graph: SurfaceGraph, start: int, start_yaw: float, end: int, end_yaw: float,
                 speed: float = 0.05, max_bend_deg: float = 45.0) -> str:
     """Why ``slide`` with these arguments would lift off and press afresh ("" when it slides)."""
-    spacing = speed * scene.model.opt.timestep
-    return slide_course(graph, start, start_yaw, end, end_yaw, spacing, max_bend_deg).lifted
+    return _stepped_course(scene, graph, start, start_yaw, end, end_yaw, speed, max_bend_deg).lifted
 
 
 def slide(scene: PressScene, cloud: PointCloud, start: int, start_yaw: float, end: int, end_yaw: float,
@@ -151,7 +156,7 @@ def slide(scene: PressScene, cloud: PointCloud, start: int, start_yaw: float, en
     began = time.perf_counter()
     m, d = scene.model, scene.data
     dt = m.opt.timestep
-    course = slide_course(graph or SurfaceGraph(cloud), start, start_yaw, end, end_yaw, speed * dt, max_bend_deg)
+    course = _stepped_course(scene, graph or SurfaceGraph(cloud), start, start_yaw, end, end_yaw, speed, max_bend_deg)
     if course.lifted:  # through the air instead: the straight way
         arrival = press(scene, cloud, end, end_yaw, spec, rule)
         return SlideResult(np.zeros(len(cloud), dtype=bool), arrival, course.lifted,
