@@ -1,3 +1,4 @@
+import itertools
 import json
 import subprocess
 import sys
@@ -20,7 +21,7 @@ from sponge.plan.plan_file import cloud_from_record, plan_record, read_plan, wri
 from sponge.plan.planner import PlanSettings, plan_coverage
 from sponge.plan.shorten import shorten_tour
 from sponge.plan.strokes import StrokePredictor, prune_with_strokes
-from sponge.plan.tour import path_length, shortest_tour, two_opt
+from sponge.plan.tour import order_twins, path_length, shortest_tour, two_opt, yaw_turn
 from sponge.sim.frames import tool_rotation
 from sponge.sim.press import PressSpec, start_height
 from sponge.sim.scene import PressScene
@@ -139,6 +140,28 @@ def test_shortest_tour_without_a_start_is_the_same_every_time():
     positions = rng.uniform(0, 0.3, (60, 3))
     orders = {tuple(shortest_tour(positions)) for _ in range(8)}
     assert len(orders) == 1
+
+
+def _turning(yaws) -> float:
+    return float(yaw_turn(yaws[:-1], yaws[1:]).sum())
+
+
+def test_presses_at_one_point_are_ordered_to_turn_least_whatever_order_they_came_in():
+    rng = np.random.default_rng(2)
+    yaw_set = np.radians([-45.0, 0.0, 45.0, 90.0])
+    for _ in range(20):
+        points = rng.choice(6, size=5, replace=False)
+        indices = np.repeat(points, rng.integers(1, 4, size=5))  # runs of one to three twins
+        yaws = np.concatenate([rng.choice(yaw_set, size=(indices == p).sum(), replace=False) for p in points])
+        order = order_twins(indices, yaws)
+        assert np.array_equal(indices[order], indices)  # the points' order stays
+        runs = np.split(np.arange(len(indices)), np.flatnonzero(np.diff(indices)) + 1)
+        best = min(_turning(yaws[np.concatenate(p)])
+                   for p in itertools.product(*[itertools.permutations(run) for run in runs]))
+        assert _turning(yaws[order]) == pytest.approx(best)
+        # Twins shuffled within their runs come back in the same order.
+        shuffled = np.concatenate([rng.permutation(run) for run in runs])
+        assert np.array_equal(yaws[shuffled][order_twins(indices, yaws[shuffled])], yaws[order])
 
 
 def test_candidates_keep_exactly_the_presses_that_fit():

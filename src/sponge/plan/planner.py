@@ -17,7 +17,7 @@ from sponge.plan.cover import (OUT_OF_REACH, Cover, check_reachable, cover_progr
                                rounded_cover)
 from sponge.plan.shorten import shorten_tour
 from sponge.plan.strokes import StrokePredictor, prune_with_strokes
-from sponge.plan.tour import path_length, shortest_tour, two_opt
+from sponge.plan.tour import order_twins, path_length, shortest_tour, two_opt
 from sponge.sim.press import PressSpec
 from sponge.sim.sponge_body import SpongeSpec
 
@@ -224,6 +224,7 @@ def plan_coverage(cloud: PointCloud, model: ContactModel, settings: PlanSettings
         positions = cloud.points[candidates.indices]
         rows = (shorten_tour(matrix, rows, positions, needed, need, start) if settings.shorten
                 else rows[shortest_tour(positions[rows], start)])
+        rows = rows[order_twins(candidates.indices[rows], candidates.yaws[rows])]
         timings["tour"] = time.perf_counter() - tic
         indices, yaws = candidates.indices[rows], candidates.yaws[rows]
         maps, covered = probs[rows] >= model.threshold, covered_by(matrix, rows, need)

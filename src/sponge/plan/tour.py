@@ -2,7 +2,11 @@
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
+
+from sponge.sim.frames import half_turn_yaw
 
 
 def path_length(positions: np.ndarray, order, start=None) -> float:
@@ -85,3 +89,48 @@ def shortest_tour(positions: np.ndarray, start=None, time_limit: float | None = 
         # sponge slides changes what a sliding execution covers, so plans must pick the same one.
         tour = [0] + tour[1:][::-1]
     return two_opt(positions, start, np.array([node for node in tour[1:] if node <= n]) - 1)
+
+
+def yaw_turn(a, b):
+    """How far the tool turns from yaw ``a`` to ``b`` (radians), the short way round: the sponge is symmetric
+    under a half turn, so no turn is more than a quarter."""
+    return np.abs(half_turn_yaw(np.asarray(b, dtype=float) - np.asarray(a, dtype=float)))
+
+
+def order_twins(indices, yaws) -> np.ndarray:
+    """Visiting order that keeps the points' order and orders the presses at one point to turn the tool least.
+
+    Presses at the same point (twins, at other yaws) are zero apart, so a tour leaves their order to
+    chance (``fast_tsp``'s search); a sliding execution does not: the tool turns in place from one
+    to the next and along the slides into and out of them, and slides that turn more fail more
+    (``sim/slide.py``). Each run of consecutive presses at one point is ordered so that the whole
+    path's turning (into every run, within it and out of it) is least, by dynamic programming over
+    the runs; among equal orders the one with the yaws ascending first wins, so the order does not
+    depend on how the runs came in.
+    """
+    indices, yaws = np.asarray(indices, dtype=int), np.asarray(yaws, dtype=float)
+    if len(indices) < 2:
+        return np.arange(len(indices))
+    starts = np.flatnonzero(np.r_[True, indices[1:] != indices[:-1]])
+    runs = np.split(np.arange(len(indices)), starts[1:])
+    # options[r]: the orders of run r, each with its turning inside the run; cost[r][o]: the least
+    # turning of the path up to the end of run r when run r is visited in its order o.
+    options, cost, back = [], [], []
+    for r, run in enumerate(runs):
+        run = run[np.argsort(yaws[run], kind="stable")]
+        orders = [np.array(p) for p in itertools.permutations(run)]
+        inside = [float(yaw_turn(yaws[o[:-1]], yaws[o[1:]]).sum()) for o in orders]
+        if r == 0:
+            cost.append(np.array(inside))
+            back.append(np.zeros(len(orders), dtype=int))
+        else:
+            last = np.array([yaws[o[-1]] for o in options[-1]])
+            into = np.array([[float(yaw_turn(y, yaws[o[0]])) for o in orders] for y in last])  # (previous, this)
+            total = cost[-1][:, None] + into
+            back.append(np.argmin(total, axis=0))  # argmin keeps the first of equal totals
+            cost.append(total[back[-1], np.arange(len(orders))] + inside)
+        options.append(orders)
+    picked = [int(np.argmin(cost[-1]))]
+    for r in range(len(runs) - 1, 0, -1):
+        picked.append(int(back[r][picked[-1]]))
+    return np.concatenate([options[r][o] for r, o in enumerate(picked[::-1])])
