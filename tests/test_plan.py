@@ -134,12 +134,18 @@ def test_shortest_tour_beats_two_opt_on_a_larger_set():
     assert path_length(positions, order, start) < path_length(positions, two_opt(positions, start), start)
 
 
-def test_shortest_tour_without_a_start_is_the_same_every_time():
-    # Its search picks either way round at random; a plan must not (sliding covers differently).
+def test_shortest_tour_is_the_same_every_time_twins_included():
+    # Its search picks either way round at random, and presses at one point (zero apart) in any
+    # order; a plan must not (sliding covers differently, and shortening walks the tour in order).
     rng = np.random.default_rng(5)
     positions = rng.uniform(0, 0.3, (60, 3))
-    orders = {tuple(shortest_tour(positions)) for _ in range(8)}
-    assert len(orders) == 1
+    positions = np.vstack([positions, positions[:20]])
+    for start in (None, np.zeros(3)):
+        orders = {tuple(shortest_tour(positions, start)) for _ in range(8)}
+        assert len(orders) == 1
+        order = np.array(orders.pop())
+        twins = np.flatnonzero(np.all(positions[order[1:]] == positions[order[:-1]], axis=1))
+        assert len(twins) == 20 and np.all(order[twins] < order[twins + 1])  # next to each other, by index
 
 
 def _turning(yaws) -> float:

@@ -84,11 +84,32 @@ def shortest_tour(positions: np.ndarray, start=None, time_limit: float | None = 
     tour = tour[k:] + tour[:k]  # from node 0 (the start)
     if start is not None and tour[1] == dummy:  # walk it the other way round: the dummy comes last
         tour = [0] + tour[1:][::-1]
-    if start is None and tour[1] > tour[-1]:
+    path = _twins_by_index(positions, np.array([node for node in tour[1:] if node <= n]) - 1)
+    if start is None and path[0] > path[_run_starts(positions, path)[-1]]:
         # Either way round is as long; fast_tsp's search picks one at random, and which way the
-        # sponge slides changes what a sliding execution covers, so plans must pick the same one.
-        tour = [0] + tour[1:][::-1]
-    return two_opt(positions, start, np.array([node for node in tour[1:] if node <= n]) - 1)
+        # sponge slides changes what a sliding execution covers, so plans must pick the same one:
+        # the path starts at the end whose press (the first of its twins) comes first.
+        path = _twins_by_index(positions, path[::-1])
+    return _twins_by_index(positions, two_opt(positions, start, path))
+
+
+def _run_starts(positions: np.ndarray, order: np.ndarray) -> np.ndarray:
+    """Where each run of consecutive presses at one position begins in ``order``."""
+    return np.flatnonzero(np.r_[True, ~np.all(positions[order[1:]] == positions[order[:-1]], axis=1)])
+
+
+def _twins_by_index(positions: np.ndarray, order: np.ndarray) -> np.ndarray:
+    """``order`` with each run of presses at one position (twins) sorted by index.
+
+    Twins are zero apart, so the search returns them in any order; what walks the tour
+    (``shorten_tour`` drops the first of two presses it finds redundant) must see the same order
+    every time.
+    """
+    order = np.asarray(order, dtype=int).copy()
+    starts = _run_starts(positions, order)
+    for begin, end in zip(starts, np.r_[starts[1:], len(order)]):
+        order[begin:end] = np.sort(order[begin:end])
+    return order
 
 
 def yaw_turn(a, b):
