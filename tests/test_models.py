@@ -12,7 +12,7 @@ from sponge.data.generate import GenerateConfig, generate
 from sponge.data.jobs import TRAIN, parse_dish_spec
 from sponge.model.base import contact_metrics
 from sponge.model.evaluate import yaw_after_transform
-from sponge.model.heightmap import bilinear_upsample, canonical_mirror, patch_batch
+from sponge.model.heightmap import _conv, bilinear_upsample, canonical_mirror, conv_of_concatenated, patch_batch
 from sponge.model.nets import LearnedContact, NetConfig, build_net, load_model
 from sponge.model.rigid import RigidFootprint
 from sponge.model.train import contact_kept_subsample, mirrored, train
@@ -81,6 +81,16 @@ def test_inference_net_gives_the_trained_nets_maps(bowl_cloud):
     maps = torch.randn(3, 5, 9, 9)
     assert torch.allclose(bilinear_upsample(maps, 17), F.interpolate(maps, size=(17, 17), mode="bilinear", align_corners=True),
                           atol=1e-5)
+
+
+def test_convolving_the_parts_is_convolving_their_concatenation():
+    torch.manual_seed(0)
+    block = _conv(12, 8)
+    parts = torch.randn(4, 7, 17, 17), torch.randn(4, 5, 17, 17)
+    for train in (True, False):  # batch statistics, then the running ones
+        block.train(train)
+        with torch.no_grad():
+            assert torch.allclose(conv_of_concatenated(block, *parts), block(torch.cat(parts, 1)), atol=1e-5)
 
 
 @pytest.mark.parametrize("config", [NetConfig(), NetConfig(backbone="pointnet"), NetConfig(arch="paper")],

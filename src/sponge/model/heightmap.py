@@ -103,6 +103,20 @@ def _conv(cin: int, cout: int, stride: int = 1) -> nn.Sequential:
     return nn.Sequential(nn.Conv2d(cin, cout, 3, stride=stride, padding=1), nn.BatchNorm2d(cout), nn.ReLU())
 
 
+def conv_of_concatenated(block: nn.Sequential, *parts: torch.Tensor) -> torch.Tensor:
+    """``block(torch.cat(parts, 1))`` for a convolution-norm-ReLU block, without the concatenation.
+
+    A convolution is linear in its input channels, so it is run on each part with its slice of the
+    weights and summed: the same numbers (to rounding), without copying the skip connections.
+    """
+    conv, start, out = block[0], 0, None
+    for part in parts:
+        end = start + part.shape[1]
+        term = F.conv2d(part, conv.weight[:, start:end], conv.bias if out is None else None, conv.stride, conv.padding)
+        out, start = term if out is None else out + term, end
+    return block[2](block[1](out))
+
+
 def bilinear_upsample(x: torch.Tensor, size: int) -> torch.Tensor:
     """Bilinear resize (align_corners=True) of a square map as two small matrix products.
 
@@ -188,8 +202,8 @@ class HeightmapNet(nn.Module):
         e1 = self.enc1(grid)
         e2 = self.enc2(e1)
         e3 = self.enc3(e2)
-        d2 = self.dec2(torch.cat([bilinear_upsample(e3, e2.shape[-1]), e2], 1))
-        return self.dec1(torch.cat([bilinear_upsample(d2, e1.shape[-1]), e1], 1))
+        d2 = conv_of_concatenated(self.dec2, bilinear_upsample(e3, e2.shape[-1]), e2)
+        return conv_of_concatenated(self.dec1, bilinear_upsample(d2, e1.shape[-1]), e1)
 
     def forward(self, features: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
         b = len(features)
