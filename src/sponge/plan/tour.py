@@ -85,7 +85,7 @@ def shortest_tour(positions: np.ndarray, start=None, time_limit: float | None = 
     if start is not None and tour[1] == dummy:  # walk it the other way round: the dummy comes last
         tour = [0] + tour[1:][::-1]
     path = _twins_by_index(positions, np.array([node for node in tour[1:] if node <= n]) - 1)
-    if start is None and path[0] > path[_run_starts(positions, path)[-1]]:
+    if start is None and path[0] > path[_run_starts(positions[path])[-1]]:
         # Either way round is as long; fast_tsp's search picks one at random, and which way the
         # sponge slides changes what a sliding execution covers, so plans must pick the same one:
         # the path starts at the end whose press (the first of its twins) comes first.
@@ -93,9 +93,10 @@ def shortest_tour(positions: np.ndarray, start=None, time_limit: float | None = 
     return _twins_by_index(positions, two_opt(positions, start, path))
 
 
-def _run_starts(positions: np.ndarray, order: np.ndarray) -> np.ndarray:
-    """Where each run of consecutive presses at one position begins in ``order``."""
-    return np.flatnonzero(np.r_[True, ~np.all(positions[order[1:]] == positions[order[:-1]], axis=1)])
+def _run_starts(values: np.ndarray) -> np.ndarray:
+    """Where each run of equal consecutive entries (rows, for a 2-D array) of ``values`` begins."""
+    rows = np.asarray(values).reshape(len(values), -1)
+    return np.flatnonzero(np.r_[True, np.any(rows[1:] != rows[:-1], axis=1)])
 
 
 def _twins_by_index(positions: np.ndarray, order: np.ndarray) -> np.ndarray:
@@ -106,7 +107,7 @@ def _twins_by_index(positions: np.ndarray, order: np.ndarray) -> np.ndarray:
     every time.
     """
     order = np.asarray(order, dtype=int).copy()
-    starts = _run_starts(positions, order)
+    starts = _run_starts(positions[order])
     for begin, end in zip(starts, np.r_[starts[1:], len(order)]):
         order[begin:end] = np.sort(order[begin:end])
     return order
@@ -132,8 +133,7 @@ def order_twins(indices, yaws) -> np.ndarray:
     indices, yaws = np.asarray(indices, dtype=int), np.asarray(yaws, dtype=float)
     if len(indices) < 2:
         return np.arange(len(indices))
-    starts = np.flatnonzero(np.r_[True, indices[1:] != indices[:-1]])
-    runs = np.split(np.arange(len(indices)), starts[1:])
+    runs = np.split(np.arange(len(indices)), _run_starts(indices)[1:])
     # options[r]: the orders of run r, each with its turning inside the run; cost[r][o]: the least
     # turning of the path up to the end of run r when run r is visited in its order o.
     options, cost, back = [], [], []
