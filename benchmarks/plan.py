@@ -1,6 +1,6 @@
 """Planners side by side: waypoints, lower bound, path length and plan time per dish.
 
-Usage: python benchmarks/plan.py [--dishes bowl,plate,pan,square] [--ycb] [--target 0.98]
+Usage: python benchmarks/plan.py [--dishes bowl,plate,pan,square] [--up-axis z] [--ycb] [--target 0.98]
                                  [--confidence P] [--model default] [--repeats 1]
 
 Every planner gets the same model and cloud (2048 points) and the ILP/greedy planners the same
@@ -19,8 +19,7 @@ import statistics
 from pathlib import Path
 
 from sponge.exceptions import InputError
-from sponge.geometry.dishes import make_dish
-from sponge.geometry.mesh_io import load_dish
+from sponge.geometry.mesh_io import load_dish, resolve_dish
 from sponge.model.nets import load_model
 from sponge.perception.camera import capture
 from sponge.plan.planner import PlanSettings, plan_coverage
@@ -30,7 +29,8 @@ SHARED = Path(os.environ.get("SPONGE_OBJECTS", Path(__file__).resolve().parents[
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--dishes", default="bowl,plate,pan,square")
+    parser.add_argument("--dishes", default="bowl,plate,pan,square", help="built-in names and/or mesh files")
+    parser.add_argument("--up-axis", default="z", choices=["x", "y", "z"], help="up axis of mesh files in --dishes")
     parser.add_argument("--ycb", action="store_true", help="also the YCB bowl and plate from ../shared/objects")
     parser.add_argument("--target", default="0.98", help="coverage target, or max")
     parser.add_argument("--model", default="default")
@@ -40,7 +40,7 @@ def main():
     args = parser.parse_args()
     target = None if args.target == "max" else float(args.target)
     model = load_model(args.model)
-    dishes = [make_dish(name) for name in args.dishes.split(",") if name]
+    dishes = [resolve_dish(name, args.up_axis) for name in args.dishes.split(",") if name]
     if args.ycb:
         dishes += [load_dish(SHARED / f"{n}_ycb.obj", up_axis="y") for n in ("bowl", "plate")]
     rows = []
