@@ -1,15 +1,16 @@
 """Contact models on dishes unlike any they were trained on: a wok, a soup plate, a divided plate, an oval platter.
 
-Usage: python benchmarks/unseen_dishes.py [--presses 120] [--workers 2] [--out out/unseen] [--model default]
+Usage: python benchmarks/unseen_dishes.py [--data data/unseen_v1.h5] [--presses 120] [--workers 2] [--model default]
 
 The bundled model's held-out dishes are new members of the families it trained on. These four are
 not: the wok is twice as wide as any training bowl, the soup plate's well is deeper and narrower than
 any training plate's, the divided plate has ridges on its floor (a convex bump under the sponge, a
 shape no training dish has), and the oval platter is a plate stretched out of round. Each is written
 as a mesh file (OBJ, Z up) into the cache folder and goes the way of a user's mesh: simulated presses
-(``sponge generate``, resumable) and the bundled and rigid models scored on every converged press
-(the ``sponge evaluate-model`` protocol for a file the model was not trained on). The mesh paths are
-printed, for ``sponge benchmark --dishes ... --up-axis z`` on them.
+(``sponge generate``, resumable on the machine that made them; a file that already has every press
+is only scored) and the bundled and rigid models scored on every converged press (the ``sponge
+evaluate-model`` protocol for a file the model was not trained on), as they are and on moved copies.
+The mesh paths are printed, for ``sponge benchmark --dishes ... --up-axis z`` on them.
 """
 
 from __future__ import annotations
@@ -71,36 +72,46 @@ def write_meshes(folder: Path) -> list[Path]:
     return paths
 
 
+def _complete(data: Path, entries, presses: int) -> bool:
+    """Whether ``data`` holds ``presses`` converged presses of every dish already (then nothing is simulated)."""
+    if not data.is_file():
+        return False
+    dishes = dataset_file.load(data).dishes
+    return all(e.key in dishes and int(dishes[e.key].presses["converged"].sum()) >= presses for e in entries)
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--presses", type=int, default=120, help="converged presses per dish")
     parser.add_argument("--workers", type=int, default=2)
-    parser.add_argument("--out", default="out/unseen", help="folder for the dataset")
+    parser.add_argument("--data", default="data/unseen_v1.h5", help="the dataset (made or resumed here)")
     parser.add_argument("--model", default="default", help="local model folder (default: bundled)")
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
     paths = write_meshes(cache_dir() / "unseen_dishes")
     print("meshes (Z up): " + ",".join(str(p) for p in paths), flush=True)
-    data = Path(args.out) / "unseen_dishes.h5"
-    data.parent.mkdir(parents=True, exist_ok=True)
+    data = Path(args.data)
     entries = parse_dish_spec(",".join(str(p) for p in paths), args.seed, TRAIN, "z")
-    generate(data, [(e, args.presses) for e in entries], seed=args.seed, workers=args.workers,
-             command=["python", "benchmarks/unseen_dishes.py", f"--presses={args.presses}", f"--seed={args.seed}"])
+    if not _complete(data, entries, args.presses):
+        data.parent.mkdir(parents=True, exist_ok=True)
+        generate(data, [(e, args.presses) for e in entries], seed=args.seed, workers=args.workers,
+                 command=["python", "benchmarks/unseen_dishes.py", f"--presses={args.presses}", f"--seed={args.seed}"])
     dataset = dataset_file.load(data)
     models = {"local": load_model(args.model), "rigid": RigidFootprint()}
-    results = {name: evaluate(model, dataset, use_splits=False, posed=False) for name, model in models.items()}
+    results = {name: evaluate(model, dataset, use_splits=False) for name, model in models.items()}
     print(f"\nevery converged press of {data} (the models never trained on it)")
-    print("| dish | presses | local F1 | IoU | precision | recall | rigid F1 |")
-    print("|---|---:|---:|---:|---:|---:|---:|")
+    print("| dish | presses | local F1 | IoU | precision | recall | moved copies F1 | rigid F1 |")
+    print("|---|---:|---:|---:|---:|---:|---:|---:|")
     for key, dish in dataset.dishes.items():
         local, rigid = results["local"]["per_dish"].get(key), results["rigid"]["per_dish"].get(key)
         if local is None:
             continue
         print(f"| {key} | {int(dish.presses['converged'].sum())} | {local['f1']:.3f} | {local['iou']:.3f} | "
-              f"{local['precision']:.3f} | {local['recall']:.3f} | {rigid['f1']:.3f} |")
+              f"{local['precision']:.3f} | {local['recall']:.3f} | {local['posed_f1']:.3f} | {rigid['f1']:.3f} |")
     local, rigid = results["local"], results["rigid"]
     print(f"| all | {sum(int(d.presses['converged'].sum()) for d in dataset.dishes.values())} | {local['f1']:.3f} | "
-          f"{local['iou']:.3f} | {local['precision']:.3f} | {local['recall']:.3f} | {rigid['f1']:.3f} |")
+          f"{local['iou']:.3f} | {local['precision']:.3f} | {local['recall']:.3f} | {local['posed']['f1']:.3f} | "
+          f"{rigid['f1']:.3f} |")
 
 
 if __name__ == "__main__":
