@@ -1,4 +1,5 @@
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -11,7 +12,7 @@ from sponge.data import dataset_file
 from sponge.data.generate import GenerateConfig, generate
 from sponge.data.jobs import TRAIN, parse_dish_spec
 from sponge.model.base import contact_metrics
-from sponge.model.evaluate import yaw_after_transform
+from sponge.model.evaluate import evaluate, yaw_after_transform
 from sponge.model.heightmap import _conv, bilinear_upsample, canonical_mirror, conv_of_concatenated, patch_batch
 from sponge.model.nets import LearnedContact, NetConfig, build_net, load_model
 from sponge.model.rigid import RigidFootprint
@@ -38,6 +39,17 @@ def test_rigid_footprint_on_a_flat_plate_is_the_rectangle():
     x, y = (cloud.points[:, :2] - cloud.points[centre, :2]).T
     assert np.array_equal(maps[0], (np.abs(x) <= length / 2) & (np.abs(y) <= width / 2))
     assert np.array_equal(maps[1], (np.abs(y) <= length / 2) & (np.abs(x) <= width / 2))
+
+
+def test_bundled_model_holds_up_on_dishes_of_no_training_family():
+    # data/unseen_v1.h5: a wok, a soup plate, a divided plate and an oval platter (benchmarks/unseen_dishes.py),
+    # physics labels of 120 presses each; the bundled model scored F1 0.936 there, the rigid footprint 0.621.
+    dataset = dataset_file.load(Path(__file__).parents[1] / "data" / "unseen_v1.h5")
+    local = evaluate(load_model("default"), dataset, use_splits=False, posed=False)
+    rigid = evaluate(RigidFootprint(), dataset, use_splits=False, posed=False)
+    assert sorted(d["maps"] for d in local["per_dish"].values()) == [120] * 4
+    assert local["f1"] > 0.92 and local["f1"] > rigid["f1"] + 0.25
+    assert min(d["f1"] for d in local["per_dish"].values()) > 0.87
 
 
 def test_yaw_after_transform_names_the_same_placement():
