@@ -72,11 +72,9 @@ def write_meshes(folder: Path) -> list[Path]:
     return paths
 
 
-def _complete(data: Path, entries, presses: int) -> bool:
-    """Whether ``data`` holds ``presses`` converged presses of every dish already (then nothing is simulated)."""
-    if not data.is_file():
-        return False
-    dishes = dataset_file.load(data).dishes
+def _complete(dataset, entries, presses: int) -> bool:
+    """Whether ``dataset`` holds ``presses`` converged presses of every dish already (then nothing is simulated)."""
+    dishes = dataset.dishes
     return all(e.key in dishes and int(dishes[e.key].presses["converged"].sum()) >= presses for e in entries)
 
 
@@ -92,11 +90,12 @@ def main():
     print("meshes (Z up): " + ",".join(str(p) for p in paths), flush=True)
     data = Path(args.data)
     entries = parse_dish_spec(",".join(str(p) for p in paths), args.seed, TRAIN, "z")
-    if not _complete(data, entries, args.presses):
+    dataset = dataset_file.load(data) if data.is_file() else None
+    if dataset is None or not _complete(dataset, entries, args.presses):
         data.parent.mkdir(parents=True, exist_ok=True)
-        generate(data, [(e, args.presses) for e in entries], seed=args.seed, workers=args.workers,
-                 command=["python", "benchmarks/unseen_dishes.py", f"--presses={args.presses}", f"--seed={args.seed}"])
-    dataset = dataset_file.load(data)
+        dataset = generate(data, [(e, args.presses) for e in entries], seed=args.seed, workers=args.workers,
+                           command=["python", "benchmarks/unseen_dishes.py", f"--presses={args.presses}",
+                                    f"--seed={args.seed}"])
     models = {"local": load_model(args.model), "rigid": RigidFootprint()}
     results = {name: evaluate(model, dataset, use_splits=False) for name, model in models.items()}
     print(f"\nevery converged press of {data} (the models never trained on it)")
