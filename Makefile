@@ -29,8 +29,10 @@ demo: $(STAMP)
 	@$(BIN)/python -c "import json; r = json.load(open('out/demo/executed.json')); print('executed in the physics: coverage', r['coverage'], 'with', r['waypoints'], 'presses,', r['failed_presses'], 'failed,', r['retried_presses'], 'pressed again turned')"
 	@echo "wrote out/demo/plan.json (waypoints), plan.png (picture), plan.html (3D view), summary.json and executed.json (reports), executed.png"
 
+# The tests run side by side, one per core (pytest-xdist); TEST_WORKERS=0 runs them in one process.
+TEST_WORKERS ?= auto
 test: $(STAMP)
-	$(BIN)/python -m pytest
+	$(BIN)/python -m pytest -n $(TEST_WORKERS) --dist worksteal
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/press.py

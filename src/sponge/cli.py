@@ -421,7 +421,7 @@ def cmd_execute(args) -> int:
 
 
 QUICK_BENCHMARK = dict(dishes=("plate",), placements=1, planners=("paper", "ilp"), models=("local", "rigid"),
-                       target=0.9, centres=32, points=1024, n_sets=4)
+                       target=0.6, centres=32, points=1024, n_sets=4)
 
 
 def cmd_benchmark(args) -> int:
