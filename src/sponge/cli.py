@@ -44,6 +44,16 @@ def _positive(value: float, what: str, unit: str) -> float:
     return value
 
 
+def _sponge(args):
+    """The sponge of ``--sponge-size`` and ``--young`` (the default 11.2 x 7.8 x 1.8 cm, 3e4 Pa sponge without them)."""
+    from sponge.sim.sponge_body import SpongeSpec
+
+    young = SpongeSpec().young if args.young is None else _positive(args.young, "--young (Young's modulus)", "Pa")
+    if args.sponge_size is None:
+        return SpongeSpec(young=young)
+    return SpongeSpec.of_size(_floats(args.sponge_size, 3, "--sponge-size"), young)
+
+
 def _not_negative(value: float, what: str, unit: str) -> float:
     if not (_finite(value, what) >= 0):
         raise SpongeError(f"{what} must be zero or positive ({unit}), got {value}")
@@ -63,11 +73,10 @@ def cmd_press(args) -> int:
     from sponge.perception.camera import capture
     from sponge.sim.press import PressSpec, press
     from sponge.sim.scene import PressScene
-    from sponge.sim.sponge_body import SpongeSpec
 
     yaw = _finite(args.yaw, "--yaw")
     force = _positive(args.force, "--force", "newtons")
-    sponge = SpongeSpec() if args.young is None else SpongeSpec(young=_finite(args.young, "--young"))
+    sponge = _sponge(args)
     dish = resolve_dish(args.dish, args.up_axis)
     cloud = capture(dish, n_points=_points(args.points))
     if args.at is not None:
@@ -113,7 +122,10 @@ def cmd_generate(args) -> int:
 
     if args.presses < 1 or args.heldout_presses < 1:
         raise SpongeError("--presses and --heldout-presses must be at least 1")
+    if args.young is not None and args.young_range is not None:
+        raise SpongeError("give --young (one modulus) or --young-range (drawn per press), not both")
     config = GenerateConfig(
+        sponge=_sponge(args),
         press=PressSpec(force=_positive(args.force, "--force", "newtons")),
         n_points=_points(args.points),
         force_range=_range(args.force_range, "--force-range"),
@@ -191,8 +203,14 @@ def cmd_evaluate_model(args) -> int:
     from sponge.data import dataset_file
     from sponge.model.evaluate import evaluate
 
-    model = resolve_model(args.model)
+    from sponge.sim.sponge_body import SpongeSpec
+
     dataset = dataset_file.load(args.data)
+    sponge = SpongeSpec.from_dict(dataset.settings["sponge"])
+    model = resolve_model(args.model, sponge)  # the rigid footprint of the dataset's sponge
+    if tuple(model.sponge.size) != tuple(sponge.size):
+        raise SpongeError(f"the model was trained for a sponge of {list(model.sponge.size)} m, the dataset's "
+                          f"sponge is {list(sponge.size)} m; evaluate it on a dataset of its sponge")
     trained_here = getattr(model, "card", {}).get("dataset_identity") == dataset.identity
     result = evaluate(model, dataset, use_splits=trained_here or args.model == "rigid", posed=not args.no_posed)
     result["protocol"] = "test split + held-out dishes" if (trained_here or args.model == "rigid") else \
@@ -238,7 +256,6 @@ def cmd_plan(args) -> int:
     from sponge.plan.plan_file import plan_record
     from sponge.plan.planner import PLANNERS, PlanSettings, plan_coverage
     from sponge.sim.press import PressSpec
-    from sponge.sim.sponge_body import SpongeSpec
 
     if args.planner not in PLANNERS:
         raise SpongeError(f"unknown --planner {args.planner!r}; use one of {', '.join(PLANNERS)}")
@@ -253,10 +270,10 @@ def cmd_plan(args) -> int:
                             yaws_deg=_yaws(args.yaws), seed=args.seed,
                             time_limit=_not_negative(args.time_limit, "--time-limit", "seconds"),
                             confidence=args.confidence, strokes=args.strokes, out_of_reach=args.out_of_reach)
-    sponge = SpongeSpec()
     press = PressSpec(force=_positive(args.force, "--force", "newtons"))
     start = _floats(args.start, 3, "--start") if args.start else None
-    model = resolve_model(args.model, sponge)
+    model = resolve_model(args.model)
+    sponge = model.sponge  # the one the model was trained for
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise SpongeError(f"--out {args.out!r} is a file; give a folder for plan.json, plan.png and plan.html")
@@ -420,6 +437,9 @@ def cmd_execute(args) -> int:
     return 0
 
 
+SPONGE_SIZE_HELP = ("L,W,H: a sponge of this length, width and thickness in metres (default 0.112,0.078,0.018), "
+                    "meshed and held like the default one")
+
 QUICK_BENCHMARK = dict(dishes=("plate",), placements=1, planners=("paper", "ilp"), models=("local", "rigid"),
                        target=0.6, centres=32, points=1024, n_sets=4)
 
@@ -474,7 +494,9 @@ def cmd_export(args) -> int:
         raise SpongeError(f"--out {args.out!r} is a file; give a folder for trajectory.json and joints.csv")
     record = read_plan(args.plan)
     pose = parse_pose(args.object_pose)
-    trajectory = export_plan(record, pose, Panda(tool_offset=_positive(args.tool_offset, "--tool-offset", "m")))
+    # The hand holds the sponge by its top: the pressing face is one sponge thickness beyond it.
+    offset = record["sponge"]["size"][2] if args.tool_offset is None else args.tool_offset
+    trajectory = export_plan(record, pose, Panda(tool_offset=_positive(offset, "--tool-offset", "m")))
     summary = trajectory["summary"]
     if summary["waypoints"] and not summary["reachable"]:
         raise SpongeError(f"none of the {summary['waypoints']} waypoints is reachable by the Panda with the object "
@@ -502,6 +524,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--yaw", type=float, required=True, help="yaw of the sponge about the normal (degrees)")
     p.add_argument("--force", type=float, default=5.0, help="target force in newtons (default 5)")
     p.add_argument("--young", type=float, help="Young's modulus of the sponge in Pa (default 3e4)")
+    p.add_argument("--sponge-size", help=SPONGE_SIZE_HELP)
     p.add_argument("--points", type=int, default=2048, help="points in the cloud (default 2048)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--png", help="write a picture of the cloud and the contact map here")
@@ -520,6 +543,8 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--force", type=float, default=5.0, help="press force in newtons (default 5)")
     g.add_argument("--force-range", help="LOW,HIGH: draw the force uniformly instead, e.g. 1,15")
     g.add_argument("--young-range", help="LOW,HIGH: draw Young's modulus log-uniformly (Pa)")
+    g.add_argument("--young", type=float, help="Young's modulus of the sponge in Pa (default 3e4)")
+    g.add_argument("--sponge-size", help=SPONGE_SIZE_HELP)
     g.add_argument("--up-axis", default="z", choices=["x", "y", "z"], help="up axis of mesh files")
     g.add_argument("--points", type=int, default=2048, help="points per cloud (default 2048)")
     g.add_argument("--save-every", type=float, default=30.0, help="seconds between saves (default 30)")
@@ -658,8 +683,9 @@ def build_parser() -> argparse.ArgumentParser:
     ex.add_argument("--robot", default="panda", help="panda (the Franka Emika Panda)")
     ex.add_argument("--object-pose", required=True,
                     help="the plan's frame in the robot's base frame: x,y,z,qx,qy,qz,qw, or a file with a 4x4 matrix")
-    ex.add_argument("--tool-offset", type=float, default=0.018,
-                    help="hand TCP to the sponge's pressing face along the TCP z (m, default 0.018)")
+    ex.add_argument("--tool-offset", type=float,
+                    help="hand TCP to the sponge's pressing face along the TCP z (m, default: the plan's sponge "
+                         "thickness, 0.018 for the default sponge)")
     ex.add_argument("--out", required=True, help="folder for trajectory.json and joints.csv")
     ex.add_argument("--json", action="store_true")
     ex.set_defaults(func=cmd_export)

@@ -25,6 +25,7 @@ from sponge.plan.candidates import DEFAULT_YAWS_DEG
 from sponge.plan.plan_file import write_json
 from sponge.plan.planner import PLANNERS, PlanSettings, plan_coverage
 from sponge.plan.tour import path_length
+from sponge.sim.sponge_body import SpongeSpec
 
 MODELS = ("local", "paper", "rigid", "oracle")
 
@@ -115,15 +116,24 @@ def _learned_models(spec: BenchmarkSpec) -> dict:
     return {name: load_model(folders[name]) for name in spec.models if name in folders}
 
 
-def _model(name: str, dish: Dish, learned: dict):
+def benchmark_sponge(learned: dict) -> SpongeSpec:
+    """The sponge the learned models were trained for (the default one without them); they must agree."""
+    sponges = {name: model.sponge for name, model in learned.items()}
+    if len({s for s in sponges.values()}) > 1:
+        detail = ", ".join(f"{name} {list(s.size)} m" for name, s in sponges.items())
+        raise InputError(f"the models were trained for different sponges ({detail}); compare models of one sponge")
+    return next(iter(sponges.values()), SpongeSpec())
+
+
+def _model(name: str, dish: Dish, learned: dict, sponge: SpongeSpec):
     from sponge.model.rigid import RigidFootprint
     from sponge.model.simulated import SimulatedContact
 
     if name in learned:
         return learned[name]
     if name == "rigid":
-        return RigidFootprint()
-    return SimulatedContact(dish)
+        return RigidFootprint(sponge)
+    return SimulatedContact(dish, sponge)
 
 
 def run_benchmark(spec: BenchmarkSpec, out: str | Path, log=print, workers: int = 1) -> list[dict]:
@@ -136,6 +146,7 @@ def run_benchmark(spec: BenchmarkSpec, out: str | Path, log=print, workers: int 
         raise InputError(f"--workers must be at least 1, got {workers}")
     dishes = [resolve_dish(d, spec.up_axis) for d in spec.dishes]
     learned = _learned_models(spec)
+    benchmark_sponge(learned)  # models of different sponges are refused before anything runs
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise InputError(f"--out {str(out)!r} is a file; give a folder for the benchmark's results")
@@ -181,7 +192,8 @@ def _run_placement(spec: BenchmarkSpec, dish_name: str, base: Dish, k: int, todo
     yaw, shift = placement(spec.seed, dish_name, k)
     dish = place_dish(base, yaw, shift)
     cloud = capture(dish, spec.points)
-    models = {name: _model(name, dish, learned) for name in {m for m, _ in todo}}
+    sponge = benchmark_sponge(learned)
+    models = {name: _model(name, dish, learned, sponge) for name in {m for m, _ in todo}}
     for model_name, planner in todo:
         model = models[model_name]
         settings = PlanSettings(planner=planner, target=spec.target, n_sets=spec.n_sets, seed=spec.seed + k,
@@ -191,11 +203,11 @@ def _run_placement(spec: BenchmarkSpec, dish_name: str, base: Dish, k: int, todo
                                 fill_gaps=model_name != "oracle",
                                 strokes=spec.strokes and planner != "paper" and model_name != "oracle",
                                 out_of_reach=spec.out_of_reach)
-        plan = plan_coverage(cloud, model, settings)
-        wiped = wipe_in_passes(dish, cloud, plan.indices, plan.yaws, replanner(cloud, model, settings),
+        plan = plan_coverage(cloud, model, settings, sponge=sponge)
+        wiped = wipe_in_passes(dish, cloud, plan.indices, plan.yaws, replanner(cloud, model, settings, sponge),
                                spec.target, spec.passes, slide=spec.slide or spec.strokes,
-                               retries=spec.retries,
-                               repair=repairer(cloud, model, settings) if spec.repair else None)
+                               retries=spec.retries, sponge=sponge,
+                               repair=repairer(cloud, model, settings, sponge) if spec.repair else None)
         run = wiped.execution
         keep(dict(dish=base.name, placement=k, model=model_name, planner=planner, waypoints=len(run.contact),
                   lower_bound=plan.lower_bound, predicted_coverage=round(plan.coverage, 5),

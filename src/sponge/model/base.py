@@ -7,13 +7,18 @@ import abc
 import numpy as np
 
 from sponge.perception.camera import PointCloud
+from sponge.sim.sponge_body import SpongeSpec
 
 
 class ContactModel(abc.ABC):
-    """Predicts contact maps. Subclasses set ``name`` and implement ``predict``."""
+    """Predicts contact maps. Subclasses set ``name`` and implement ``predict``.
+
+    ``sponge`` is the sponge whose contacts it predicts: plans made with the model press with it.
+    """
 
     name: str = "model"
     threshold: float = 0.5
+    sponge: SpongeSpec = SpongeSpec()
 
     @abc.abstractmethod
     def predict(self, cloud: PointCloud, indices: np.ndarray, yaws: np.ndarray) -> np.ndarray:

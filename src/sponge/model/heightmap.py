@@ -20,7 +20,8 @@ sides. Two ways to make the prediction exactly invariant (``symmetry``):
   height moments along x and y are not negative, and the U-Net runs once, on that: half the work
   per map, and invariant to the mirrors too.
 
-Only points within the sponge's reach are scored (``REACH``); the rest of the patch is context.
+Only points within the sponge's reach are scored (``REACH`` for the default sponge, scaled with the
+sponge's size otherwise: ``NetConfig.reach``); the rest of the patch is context.
 """
 
 from __future__ import annotations
@@ -36,26 +37,28 @@ HEIGHT_SCALE = 0.04  # m: heights are divided by this before they enter the netw
 GRID_CHANNELS = 8  # occupied, count / 4, top, lowest and mean height, mean normal (x, y, z)
 TURN_SIGN = (1.0, 1.0, 1.0, 1.0, 1.0, -1.0, -1.0, 1.0)  # what a half turn does to each channel
 POINT_FEATURES = 13
-# Only points inside this tool-frame box are scored; the rest of the patch is context. Every contact
+# Only points inside this tool-frame box are scored (for the default sponge; ``NetConfig.for_sponge``
+# scales it for others); the rest of the patch is context. Every contact
 # in the reference dataset lies within |x| < 6.3 cm, |y| < 5.2 cm, -0.7 cm < z (the sponge is 11.2 x
 # 7.8 cm and bends about 1.2 cm beyond it); the box leaves 5-6 mm more.
 REACH = (0.068, 0.058, -0.015)
 SYMMETRIES = ("average", "canonical")
 
 
-def local_patch(points, normals, index: int, yaw: float, half_width: float):
+def local_patch(points, normals, index: int, yaw: float, half_width: float, reach=REACH):
     """Points of the square patch under the sponge, in the tool frame.
 
     Returns:
         features: (P, 7) float32: tool-frame xyz (m) and normal of every point with |x|, |y| and |z|
-            below ``half_width``, and 1 where the point is within the sponge's reach (``REACH``), else 0.
+            below ``half_width``, and 1 where the point is within the sponge's ``reach`` (tool-frame
+            |x|, |y| below its first two entries, z above its third), else 0.
         crop: (P,) int cloud indices of those points.
     """
-    feats, mask, crops = patch_batch(points, normals, [index], [yaw], half_width)
+    feats, mask, crops = patch_batch(points, normals, [index], [yaw], half_width, reach)
     return feats[0, : len(crops[0])], crops[0]
 
 
-def patch_batch(cloud_points, cloud_normals, indices, yaws, half_width: float):
+def patch_batch(cloud_points, cloud_normals, indices, yaws, half_width: float, reach=REACH):
     """``local_patch`` for a batch of contacts, padded: (B, P, 7) features, (B, P) mask, crops."""
     indices = np.asarray(indices, dtype=int)
     rotations = tool_rotations(cloud_normals[indices], yaws).astype(np.float32)
@@ -75,7 +78,7 @@ def patch_batch(cloud_points, cloud_normals, indices, yaws, half_width: float):
     kept = np.empty((len(rows), 7), np.float32)
     kept[:, :3] = xyz
     kept[:, 3:6] = in_frames(normals, rotations).reshape(-1, 3)[source]
-    kept[:, 6] = (np.abs(xyz[:, 0]) < REACH[0]) & (np.abs(xyz[:, 1]) < REACH[1]) & (xyz[:, 2] > REACH[2])
+    kept[:, 6] = (np.abs(xyz[:, 0]) < reach[0]) & (np.abs(xyz[:, 1]) < reach[1]) & (xyz[:, 2] > reach[2])
     target = rows * feats.shape[1] + slots
     feats.reshape(-1, 7)[target] = kept
     mask = np.zeros(feats.shape[:2], bool)

@@ -27,9 +27,10 @@ from torch import nn
 
 from sponge.exceptions import InputError
 from sponge.model.base import ContactModel
-from sponge.model.heightmap import SYMMETRIES, HeightmapNet, fuse_batch_norms, patch_batch
+from sponge.model.heightmap import REACH, SYMMETRIES, HeightmapNet, fuse_batch_norms, patch_batch
 from sponge.perception.camera import PointCloud
 from sponge.sim.frames import tool_rotation
+from sponge.sim.sponge_body import SpongeSpec
 
 ARCHS = ("local", "paper")
 BACKBONES = ("heightmap", "pointnet")
@@ -96,6 +97,24 @@ class NetConfig:
     grid_width: int = 16  # heightmap: channels of the first U-Net level
     symmetry: str = "average"  # heightmap: how the sponge's symmetry is built in (model/heightmap.py)
     coord_scale: float = 0.1  # paper: centred xyz are divided by this (m) so inputs are of order one
+    reach: tuple = REACH  # heightmap: the tool-frame box whose points are scored (model/heightmap.py)
+
+    def __post_init__(self):
+        object.__setattr__(self, "reach", tuple(float(v) for v in self.reach))  # JSON gives a list back
+
+    def for_sponge(self, size) -> "NetConfig":
+        """This configuration for a sponge of ``size`` (m): the same for the default sponge; otherwise
+        the scored box grows or shrinks with the sponge's sides, the patch keeps the default's 14.5 mm
+        of context beyond it, and the PointNet's radius follows the sponge's half diagonal."""
+        default = np.asarray(SpongeSpec().size[:2])
+        change = (np.asarray(size[:2], dtype=float) - default) / 2
+        if not change.any():
+            return self
+        reach = (REACH[0] + change[0], REACH[1] + change[1], REACH[2])
+        context = NetConfig.grid * NetConfig.cell / 2 - REACH[0]
+        grid = int(np.ceil(2 * (max(reach[:2]) + context) / self.cell - 1e-9))
+        radius = self.radius + (np.hypot(*size[:2]) - np.hypot(*default)) / 2
+        return dataclasses.replace(self, reach=reach, grid=grid + 1 - grid % 2, radius=float(radius))
 
     @property
     def heightmap(self) -> bool:
@@ -191,6 +210,8 @@ class LearnedContact(ContactModel):
         self.name = config.arch
         self.threshold = config.threshold
         self.bf16 = native_bf16() if bf16 is None else bf16
+        # Trained on a dataset of one sponge (cards from before sponges other than the default: that one).
+        self.sponge = SpongeSpec.from_dict(self.card["sponge"]) if "sponge" in self.card else SpongeSpec()
 
     def _probabilities(self, features: np.ndarray, mask: np.ndarray) -> np.ndarray:
         with torch.autocast("cpu", dtype=torch.bfloat16, enabled=self.bf16):
@@ -207,7 +228,7 @@ class LearnedContact(ContactModel):
             chunk = range(start, min(start + batch, len(indices)))
             if self.config.heightmap:
                 feats, mask, crops = patch_batch(cloud.points, cloud.normals, indices[chunk], yaws[chunk],
-                                                 self.net.half_width)
+                                                 self.net.half_width, self.config.reach)
                 probs = self._probabilities(feats, mask)
                 for row, (k, crop) in enumerate(zip(chunk, crops)):
                     out[k, crop] = probs[row, : len(crop)]

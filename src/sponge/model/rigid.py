@@ -21,6 +21,7 @@ class RigidFootprint(ContactModel):
     name = "rigid"
 
     def __init__(self, sponge: SpongeSpec = SpongeSpec(), band: float = 0.003):
+        self.sponge = sponge
         self.half = np.asarray(sponge.size[:2]) / 2
         self.band = band
 

@@ -20,6 +20,7 @@ class SimulatedContact(ContactModel):
 
     def __init__(self, dish: Dish, sponge: SpongeSpec = SpongeSpec(), sim: SimSpec = SimSpec(),
                  spec: PressSpec = PressSpec(), rule: LabelRule = LabelRule()):
+        self.sponge = sponge
         self.scene = PressScene(dish, sponge, sim)
         self.spec, self.rule = spec, rule
         self.failures: list[str] = []

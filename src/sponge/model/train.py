@@ -45,7 +45,8 @@ def _arrays(dataset, split: str, config: NetConfig):
         for row in rows:
             index, yaw = int(dish.presses["index"][row]), float(dish.presses["yaw"][row])
             if config.heightmap:
-                f, crop = local_patch(dish.points, dish.normals, index, yaw, config.grid * config.cell / 2)
+                f, crop = local_patch(dish.points, dish.normals, index, yaw, config.grid * config.cell / 2,
+                                      config.reach)
                 truth = maps[row, crop]
             elif config.arch == "local":
                 f, sampled, _, _ = local_inputs(dish.points, dish.normals, index, yaw,
@@ -109,6 +110,12 @@ def distillation_targets(teacher: LearnedContact, x, m, labels, weight: float) -
     return (1 - weight) * labels + weight * soft
 
 
+def _same_sponge(model: LearnedContact, size: tuple, role: str) -> None:
+    if tuple(model.sponge.size) != size:
+        raise InputError(f"the {role} model was trained for a sponge of {list(model.sponge.size)} m, the dataset's "
+                         f"sponge is {list(size)} m; train without {role} for it")
+
+
 def train(data: str | Path, arch: str = "local", out: str | Path = "model", epochs: int = 60, batch: int = 32,
           lr: float = 2e-3, patience: int = 10, seed: int = 0, max_minutes: float | None = None,
           log=print, command: list[str] | None = None, init: str | Path | None = None,
@@ -128,13 +135,20 @@ def train(data: str | Path, arch: str = "local", out: str | Path = "model", epoc
     generator = torch.Generator().manual_seed(seed)
     config = NetConfig(arch=arch, backbone=backbone, symmetry=symmetry)
     net = build_net(config, seed)  # refuses an unknown architecture before the data is read
-    if init is not None:
-        start = load_model(init)
-        if start.config.arch != arch:
-            raise InputError(f"--init model is a {start.config.arch!r} model, not {arch!r}")
-        config, net = dataclasses.replace(start.config, threshold=0.5), start.net
-    tutor = load_teacher(teacher, config) if teacher is not None else None
+    start = load_model(init) if init is not None else None
+    if start is not None and start.config.arch != arch:
+        raise InputError(f"--init model is a {start.config.arch!r} model, not {arch!r}")
     dataset = dataset_file.load(data)
+    size = tuple(dataset.settings["sponge"]["size"])
+    if start is not None:
+        _same_sponge(start, size, "--init")
+        config, net = dataclasses.replace(start.config, threshold=0.5), start.net
+    elif config.for_sponge(size) != config:  # a patch and reach that fit this dataset's sponge
+        config = config.for_sponge(size)
+        net = build_net(config, seed)
+    tutor = load_teacher(teacher, config) if teacher is not None else None
+    if tutor is not None:
+        _same_sponge(tutor, size, "--teacher")
     x_train, y_train, m_train = _arrays(dataset, "train", config)
     x_val, y_val, m_val = _arrays(dataset, "val", config)
     log(f"train {arch} ({config.backbone if arch == 'local' else 'pointnet'}): {len(x_train)} training and "

@@ -112,7 +112,8 @@ def export_plan(record: dict, object_pose: np.ndarray, panda: Panda | None = Non
                "yaw_flipped": sum(w["yaw_flipped"] for w in reachable),
                "unreachable_orders": [w["order"] for w in waypoints if not w["reachable"]]}
     return {"schema": "sponge.trajectory/1", "robot": "panda", "object_pose": np.round(object_pose, 9).tolist(),
-            "start_joints": READY.tolist(), "press_force_n": record["press"]["force"], "summary": summary,
+            "start_joints": READY.tolist(), "press_force_n": record["press"]["force"],
+            "tool_offset_m": panda.tool_offset, "summary": summary,
             "waypoints": waypoints}
 
 

@@ -45,6 +45,7 @@ class Panda:
         locked = [full.getJointId(name) for name in ("panda_finger_joint1", "panda_finger_joint2")]
         model = pin.buildReducedModel(full, locked, pin.neutral(full))
         tcp = model.frames[model.getFrameId("panda_hand_tcp")]
+        self.tool_offset = tool_offset
         face = pin.SE3(np.eye(3), np.array([0.0, 0.0, tool_offset]))
         self.frame = model.addFrame(pin.Frame("sponge_face", tcp.parentJoint, tcp.placement * face,
                                               pin.FrameType.OP_FRAME))

@@ -48,6 +48,24 @@ class SpongeSpec:
             raise InputError(f"Poisson ratio must be in [0, 0.5), got {self.poisson}")
         if min(self.count) < 2:
             raise InputError(f"the sponge grid needs at least 2 nodes per axis, got {self.count}")
+        if len(self.size) != 3 or not all(np.isfinite(v) and 0 < v <= 0.5 for v in self.size):
+            raise InputError(f"the sponge's size must be three lengths in metres, each in (0, 0.5], got {self.size}")
+
+    @classmethod
+    def of_size(cls, size, young: float = 3e4) -> "SpongeSpec":
+        """A sponge of another ``size`` (length, width, thickness; m), meshed and held like the default one.
+
+        The grid's nodes are at most the default sponge's spacing apart (about 1 cm across, 6 mm
+        through), so the physics resolves it at least as well, and the pad is the default 4 x 4 cm, shrunk along a side where the
+        sponge is smaller than the default one. ``of_size(SpongeSpec().size)`` is the default sponge.
+        """
+        base = cls()
+        size = tuple(float(v) for v in size)
+        if len(size) != 3 or not all(np.isfinite(v) and 0 < v <= 0.5 for v in size):
+            raise InputError(f"the sponge's size must be three lengths in metres, each in (0, 0.5], got {size}")
+        count = tuple(max(2, int(np.ceil(v / s - 1e-6)) + 1) for v, s in zip(size, base.spacing))
+        pad = tuple(p * min(1.0, v / d) for p, v, d in zip(base.pad_size, size, base.size))
+        return cls(size=size, young=young, count=count, pad_size=pad)
 
     @property
     def spacing(self) -> np.ndarray:
