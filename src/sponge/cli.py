@@ -202,7 +202,6 @@ def resolve_model(name: str, sponge=None):
 def cmd_evaluate_model(args) -> int:
     from sponge.data import dataset_file
     from sponge.model.evaluate import evaluate
-
     from sponge.sim.sponge_body import SpongeSpec
 
     dataset = dataset_file.load(args.data)

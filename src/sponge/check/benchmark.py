@@ -119,7 +119,7 @@ def _learned_models(spec: BenchmarkSpec) -> dict:
 def benchmark_sponge(learned: dict) -> SpongeSpec:
     """The sponge the learned models were trained for (the default one without them); they must agree."""
     sponges = {name: model.sponge for name, model in learned.items()}
-    if len({s for s in sponges.values()}) > 1:
+    if len(set(sponges.values())) > 1:
         detail = ", ".join(f"{name} {list(s.size)} m" for name, s in sponges.items())
         raise InputError(f"the models were trained for different sponges ({detail}); compare models of one sponge")
     return next(iter(sponges.values()), SpongeSpec())

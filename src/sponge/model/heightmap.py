@@ -37,10 +37,10 @@ HEIGHT_SCALE = 0.04  # m: heights are divided by this before they enter the netw
 GRID_CHANNELS = 8  # occupied, count / 4, top, lowest and mean height, mean normal (x, y, z)
 TURN_SIGN = (1.0, 1.0, 1.0, 1.0, 1.0, -1.0, -1.0, 1.0)  # what a half turn does to each channel
 POINT_FEATURES = 13
-# Only points inside this tool-frame box are scored (for the default sponge; ``NetConfig.for_sponge``
-# scales it for others); the rest of the patch is context. Every contact
+# Only points inside this tool-frame box are scored; the rest of the patch is context. Every contact
 # in the reference dataset lies within |x| < 6.3 cm, |y| < 5.2 cm, -0.7 cm < z (the sponge is 11.2 x
-# 7.8 cm and bends about 1.2 cm beyond it); the box leaves 5-6 mm more.
+# 7.8 cm and bends about 1.2 cm beyond it); the box leaves 5-6 mm more. For the default sponge;
+# ``NetConfig.for_sponge`` scales it for others.
 REACH = (0.068, 0.058, -0.015)
 SYMMETRIES = ("average", "canonical")
 
