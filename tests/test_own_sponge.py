@@ -80,14 +80,25 @@ def test_own_sponge_from_a_press_to_the_robot(capsys, tmp_path):
     assert main(["train", "--data", str(data), "--arch", "local", "--out", str(model), "--epochs", "2"]) == 0
     card = json.loads((model / "card.json").read_text())
     assert card["sponge"]["size"] == list(SMALL) and card["net"]["grid"] < NetConfig().grid
+    # The bundled model's weights start a model of this sponge far ahead of random ones.
+    tuned = tmp_path / "tuned"
+    assert main(["train", "--data", str(data), "--arch", "local", "--out", str(tuned), "--epochs", "1",
+                 "--init", "default"]) == 0
+    tuned_card = json.loads((tuned / "card.json").read_text())
+    assert tuned_card["sponge"] == card["sponge"] and tuned_card["net"]["grid"] == card["net"]["grid"]
+    assert tuned_card["history"][0]["val_f1"] > max(0.5, card["history"][0]["val_f1"])  # 0.89 against 0.0
     assert main(["evaluate-model", "--data", str(data), "--model", "default"]) == 2  # another sponge's model
     assert "trained for a sponge" in capsys.readouterr().err
     # Plans made with the model press with its sponge; the robot holds it one thickness off the hand.
     plan = tmp_path / "plan"
     assert main(["plan", "--dish", "plate", "--points", "512", "--centres", "24", "--target", "0.5",
-                 "--model", str(model), "--out", str(plan)]) == 0
+                 "--model", str(tuned), "--out", str(plan)]) == 0
     record = json.loads((plan / "plan.json").read_text())
     assert record["sponge"]["size"] == list(SMALL) and record["waypoints"]
+    capsys.readouterr()
+    assert main(["execute", "--plan", str(plan / "plan.json"), "--json"]) == 0  # the physics presses it
+    executed = json.loads(capsys.readouterr().out)
+    assert executed["coverage"] > 0.3 and executed["failed_presses"] == 0
     robot = tmp_path / "robot"
     assert main(["export", "--plan", str(plan / "plan.json"), "--robot", "panda", "--object-pose",
                  "0.5,0,0.1,0,0,0,1", "--out", str(robot)]) == 0

@@ -14,7 +14,7 @@ from sponge.data import dataset_file
 from sponge.data.jobs import SPLIT_NAMES
 from sponge.exceptions import InputError
 from sponge.model.base import contact_metrics
-from sponge.model.heightmap import local_patch
+from sponge.model.heightmap import REACH, local_patch
 from sponge.model.nets import LearnedContact, NetConfig, build_net, load_model, local_inputs, paper_inputs
 
 TRAIN_POINTS = 512
@@ -113,7 +113,8 @@ def distillation_targets(teacher: LearnedContact, x, m, labels, weight: float) -
 def _same_sponge(model: LearnedContact, size: tuple, role: str) -> None:
     if tuple(model.sponge.size) != size:
         raise InputError(f"the {role} model was trained for a sponge of {list(model.sponge.size)} m, the dataset's "
-                         f"sponge is {list(size)} m; train without {role} for it")
+                         f"sponge is {list(size)} m; give a {role} model of this sponge"
+                         + (" or a height-map one" if role == "--init" else ""))
 
 
 def train(data: str | Path, arch: str = "local", out: str | Path = "model", epochs: int = 60, batch: int = 32,
@@ -123,7 +124,8 @@ def train(data: str | Path, arch: str = "local", out: str | Path = "model", epoc
           teacher_weight: float = 0.5) -> LearnedContact:
     """Train, keep the epoch with the best validation F1, tune the threshold on validation, save.
 
-    ``init`` starts from a trained model folder's weights (same architecture) to train further.
+    ``init`` starts from a trained model folder's weights (same architecture) to train further; a
+    height-map model may be of another sponge (its weights then start a model for this dataset's).
     ``teacher`` (a trained model folder) distils it: each training point's target mixes its label with
     the teacher's probability, ``teacher_weight`` of the latter. Validation always scores the labels.
     Returns the trained model (also written to ``out`` with its model card).
@@ -141,8 +143,15 @@ def train(data: str | Path, arch: str = "local", out: str | Path = "model", epoc
     dataset = dataset_file.load(data)
     size = tuple(dataset.settings["sponge"]["size"])
     if start is not None:
-        _same_sponge(start, size, "--init")
         config, net = dataclasses.replace(start.config, threshold=0.5), start.net
+        if tuple(start.sponge.size) != size:
+            # A height map's convolutions and head do not depend on the grid's size: the weights carry
+            # over to the patch and reach of this dataset's sponge.
+            if not config.heightmap:
+                _same_sponge(start, size, "--init")
+            config = dataclasses.replace(config, reach=REACH, grid=NetConfig.grid).for_sponge(size)
+            net = build_net(config, seed)
+            net.load_state_dict(start.net.state_dict())
     elif config.for_sponge(size) != config:  # a patch and reach that fit this dataset's sponge
         config = config.for_sponge(size)
         net = build_net(config, seed)
