@@ -11,6 +11,12 @@ from sponge.exceptions import InputError
 HOLDERS = ("pad", "face")
 
 
+def _check_size(size: tuple) -> tuple:
+    if len(size) != 3 or not all(np.isfinite(v) and 0 < v <= 0.5 for v in size):
+        raise InputError(f"the sponge's size must be three lengths in metres, each in (0, 0.5], got {size}")
+    return size
+
+
 @dataclasses.dataclass(frozen=True)
 class SpongeSpec:
     """A box sponge meshed as a regular grid of nodes (MuJoCo ``flexcomp`` grid, full dofs).
@@ -48,8 +54,7 @@ class SpongeSpec:
             raise InputError(f"Poisson ratio must be in [0, 0.5), got {self.poisson}")
         if min(self.count) < 2:
             raise InputError(f"the sponge grid needs at least 2 nodes per axis, got {self.count}")
-        if len(self.size) != 3 or not all(np.isfinite(v) and 0 < v <= 0.5 for v in self.size):
-            raise InputError(f"the sponge's size must be three lengths in metres, each in (0, 0.5], got {self.size}")
+        _check_size(self.size)
 
     @classmethod
     def of_size(cls, size, young: float = 3e4) -> "SpongeSpec":
@@ -60,9 +65,7 @@ class SpongeSpec:
         sponge is smaller than the default one. ``of_size(SpongeSpec().size)`` is the default sponge.
         """
         base = cls()
-        size = tuple(float(v) for v in size)
-        if len(size) != 3 or not all(np.isfinite(v) and 0 < v <= 0.5 for v in size):
-            raise InputError(f"the sponge's size must be three lengths in metres, each in (0, 0.5], got {size}")
+        size = _check_size(tuple(float(v) for v in size))
         count = tuple(max(2, int(np.ceil(v / s - 1e-6)) + 1) for v, s in zip(size, base.spacing))
         pad = tuple(p * min(1.0, v / d) for p, v, d in zip(base.pad_size, size, base.size))
         return cls(size=size, young=young, count=count, pad_size=pad)
