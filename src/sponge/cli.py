@@ -201,15 +201,14 @@ def resolve_model(name: str, sponge=None):
 
 def cmd_evaluate_model(args) -> int:
     from sponge.data import dataset_file
+    from sponge.model.base import require_sponge
     from sponge.model.evaluate import evaluate
     from sponge.sim.sponge_body import SpongeSpec
 
     dataset = dataset_file.load(args.data)
     sponge = SpongeSpec.from_dict(dataset.settings["sponge"])
     model = resolve_model(args.model, sponge)  # the rigid footprint of the dataset's sponge
-    if tuple(model.sponge.size) != tuple(sponge.size):
-        raise SpongeError(f"the model was trained for a sponge of {list(model.sponge.size)} m, the dataset's "
-                          f"sponge is {list(sponge.size)} m; evaluate it on a dataset of its sponge")
+    require_sponge(model, sponge.size, "the model", "evaluate it on a dataset of its sponge")
     trained_here = getattr(model, "card", {}).get("dataset_identity") == dataset.identity
     result = evaluate(model, dataset, use_splits=trained_here or args.model == "rigid", posed=not args.no_posed)
     result["protocol"] = "test split + held-out dishes" if (trained_here or args.model == "rigid") else \

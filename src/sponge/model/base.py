@@ -6,6 +6,7 @@ import abc
 
 import numpy as np
 
+from sponge.exceptions import InputError
 from sponge.perception.camera import PointCloud
 from sponge.sim.sponge_body import SpongeSpec
 
@@ -36,6 +37,13 @@ class ContactModel(abc.ABC):
     def predict_maps(self, cloud: PointCloud, indices, yaws) -> np.ndarray:
         """(K, N) bool contact maps (probabilities above the model's threshold)."""
         return self.predict(cloud, np.asarray(indices), np.asarray(yaws, dtype=float)) >= self.threshold
+
+
+def require_sponge(model: ContactModel, size, what: str, advice: str) -> None:
+    """Refuse ``model`` (``what`` names it in the message) unless it was trained for a sponge of ``size``."""
+    if tuple(model.sponge.size) != tuple(size):
+        raise InputError(f"{what} was trained for a sponge of {list(model.sponge.size)} m, the dataset's "
+                         f"sponge is {list(size)} m; {advice}")
 
 
 def contact_metrics(predicted: np.ndarray, truth: np.ndarray) -> dict:

@@ -13,7 +13,7 @@ import torch
 from sponge.data import dataset_file
 from sponge.data.jobs import SPLIT_NAMES
 from sponge.exceptions import InputError
-from sponge.model.base import contact_metrics
+from sponge.model.base import contact_metrics, require_sponge
 from sponge.model.heightmap import REACH, local_patch
 from sponge.model.nets import LearnedContact, NetConfig, build_net, load_model, local_inputs, paper_inputs
 
@@ -110,13 +110,6 @@ def distillation_targets(teacher: LearnedContact, x, m, labels, weight: float) -
     return (1 - weight) * labels + weight * soft
 
 
-def _same_sponge(model: LearnedContact, size: tuple, role: str) -> None:
-    if tuple(model.sponge.size) != size:
-        raise InputError(f"the {role} model was trained for a sponge of {list(model.sponge.size)} m, the dataset's "
-                         f"sponge is {list(size)} m; give a {role} model of this sponge"
-                         + (" or a height-map one" if role == "--init" else ""))
-
-
 def train(data: str | Path, arch: str = "local", out: str | Path = "model", epochs: int = 60, batch: int = 32,
           lr: float = 2e-3, patience: int = 10, seed: int = 0, max_minutes: float | None = None,
           log=print, command: list[str] | None = None, init: str | Path | None = None,
@@ -148,16 +141,16 @@ def train(data: str | Path, arch: str = "local", out: str | Path = "model", epoc
             # A height map's convolutions and head do not depend on the grid's size: the weights carry
             # over to the patch and reach of this dataset's sponge.
             if not config.heightmap:
-                _same_sponge(start, size, "--init")
+                require_sponge(start, size, "the --init model",
+                               "give a --init model of this sponge or a height-map one")
             config = dataclasses.replace(config, reach=REACH, grid=NetConfig.grid).for_sponge(size)
             net = build_net(config, seed)
             net.load_state_dict(start.net.state_dict())
-    elif config.for_sponge(size) != config:  # a patch and reach that fit this dataset's sponge
-        config = config.for_sponge(size)
-        net = build_net(config, seed)
+    elif (fitted := config.for_sponge(size)) != config:  # a patch and reach that fit this dataset's sponge
+        config, net = fitted, build_net(fitted, seed)
     tutor = load_teacher(teacher, config) if teacher is not None else None
     if tutor is not None:
-        _same_sponge(tutor, size, "--teacher")
+        require_sponge(tutor, size, "the --teacher model", "give a --teacher model of this sponge")
     x_train, y_train, m_train = _arrays(dataset, "train", config)
     x_val, y_val, m_val = _arrays(dataset, "val", config)
     log(f"train {arch} ({config.backbone if arch == 'local' else 'pointnet'}): {len(x_train)} training and "
