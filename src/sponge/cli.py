@@ -279,13 +279,16 @@ def cmd_plan(args) -> int:
     if args.cloud is not None and args.segmented:
         from sponge.perception.cloud_io import load_cloud
 
-        cloud, source = load_cloud(args.cloud, args.up_axis, camera, n_points=_points(args.points))
+        def make_cloud(n):
+            return load_cloud(args.cloud, args.up_axis, camera, n_points=n)
         name = Path(args.cloud).stem
     elif args.cloud is not None:
         from sponge.perception.scan import load_scan
 
         crop = _floats(args.crop, 6, "--crop") if args.crop else None
-        cloud, source = load_scan(args.cloud, camera or (0.0, 0.0, 0.0), crop, n_points=_points(args.points))
+
+        def make_cloud(n):
+            return load_scan(args.cloud, camera or (0.0, 0.0, 0.0), crop, n_points=n)
         name = Path(args.cloud).stem
     else:
         from sponge.geometry.mesh_io import resolve_dish
@@ -294,13 +297,47 @@ def cmd_plan(args) -> int:
         if args.place:
             yaw, *shift = _floats(args.place, 4, "--place")
             dish = place_dish(dish, yaw, shift)
-        cloud = capture(dish, n_points=_points(args.points))
-        source, name = dish.source, dish.name
+
+        def make_cloud(n):
+            return capture(dish, n_points=n), dish.source
+        name = dish.name
+    cloud, source = _cloud_for(model, make_cloud, _points(args.points))
     plan = plan_coverage(cloud, model, settings, start, sponge, press)
     record = plan_record(plan, cloud, dish={"name": name, "source": source}, model=_model_record(args.model, model),
                          sponge=dataclasses.asdict(sponge), press=press.to_dict(), start=start,
                          command=["sponge", *sys.argv[1:]])
     return _write_plan(out, record, plan, cloud, model.name, sponge.size, start, args.json)
+
+
+def _cloud_for(model, make_cloud, n_points: int):
+    """``make_cloud(n)`` (a cloud and its source record) as dense as ``model``'s training clouds; notes on stderr.
+
+    A dish on which ``n_points`` would lie farther apart or closer together than in the model's
+    training clouds gets more or fewer points (``perception.density``); a source that cannot give
+    enough is planned as it is, with a warning.
+    """
+    from sponge.perception.density import at_density, spacing
+
+    sources = []
+
+    def made(n):
+        cloud, source = make_cloud(n)
+        sources.append(source)
+        return cloud
+
+    cloud = at_density(made, n_points, model.spacing_range)
+    if model.spacing_range is None:
+        return cloud, sources[-1]
+    low, high = model.spacing_range
+    if len(sources) > 1:
+        print(f"sponge: note: planning on {len(cloud)} points, {spacing(cloud) * 1000:.1f} mm apart: the model was "
+              f"trained on clouds {low * 1000:.1f}-{high * 1000:.1f} mm apart, and {n_points} points would not be",
+              file=sys.stderr)
+    if spacing(cloud) > 1.05 * high:
+        print(f"sponge: warning: the cloud's points lie {spacing(cloud) * 1000:.1f} mm apart, sparser than the "
+              f"model's training clouds (at most {high * 1000:.1f} mm): its contact maps are less reliable; "
+              "give a denser cloud", file=sys.stderr)
+    return cloud, sources[-1]
 
 
 def _write_plan(out: Path, record: dict, plan, cloud, model_name: str, sponge_size, start, as_json: bool,

@@ -21,6 +21,7 @@ from sponge.exceptions import InputError
 from sponge.geometry.dishes import Dish, place_dish
 from sponge.geometry.mesh_io import resolve_dish
 from sponge.perception.camera import capture
+from sponge.perception.density import at_density
 from sponge.plan.candidates import DEFAULT_YAWS_DEG
 from sponge.plan.plan_file import write_json
 from sponge.plan.planner import PLANNERS, PlanSettings, plan_coverage
@@ -125,6 +126,18 @@ def benchmark_sponge(learned: dict) -> SpongeSpec:
     return next(iter(sponges.values()), SpongeSpec())
 
 
+def benchmark_spacing(learned: dict) -> tuple[float, float] | None:
+    """The point spacing range (m) the learned models' training clouds share (``perception.density``; None: any).
+
+    Where their ranges do not overlap, the first model's wins.
+    """
+    ranges = [model.spacing_range for model in learned.values() if model.spacing_range is not None]
+    if not ranges:
+        return None
+    low, high = max(r[0] for r in ranges), min(r[1] for r in ranges)
+    return (low, high) if low <= high else ranges[0]
+
+
 def _model(name: str, dish: Dish, learned: dict, sponge: SpongeSpec):
     from sponge.model.rigid import RigidFootprint
     from sponge.model.simulated import SimulatedContact
@@ -191,7 +204,7 @@ def _run_placement(spec: BenchmarkSpec, dish_name: str, base: Dish, k: int, todo
     """Plan and execute placement ``k`` of a dish with every (model, planner) in ``todo``; ``keep(row)`` each."""
     yaw, shift = placement(spec.seed, dish_name, k)
     dish = place_dish(base, yaw, shift)
-    cloud = capture(dish, spec.points)
+    cloud = at_density(lambda n: capture(dish, n), spec.points, benchmark_spacing(learned))
     sponge = benchmark_sponge(learned)
     models = {name: _model(name, dish, learned, sponge) for name in {m for m, _ in todo}}
     for model_name, planner in todo:
@@ -209,7 +222,8 @@ def _run_placement(spec: BenchmarkSpec, dish_name: str, base: Dish, k: int, todo
                                retries=spec.retries, sponge=sponge,
                                repair=repairer(cloud, model, settings, sponge) if spec.repair else None)
         run = wiped.execution
-        keep(dict(dish=base.name, placement=k, model=model_name, planner=planner, waypoints=len(run.contact),
+        keep(dict(dish=base.name, placement=k, model=model_name, planner=planner, cloud_points=len(cloud),
+                  waypoints=len(run.contact),
                   lower_bound=plan.lower_bound, predicted_coverage=round(plan.coverage, 5),
                   coverage=round(run.coverage, 5), failed_presses=int((~run.converged).sum()),
                   retried_presses=int((run.retries > 0).sum()),

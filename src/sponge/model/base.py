@@ -15,11 +15,14 @@ class ContactModel(abc.ABC):
     """Predicts contact maps. Subclasses set ``name`` and implement ``predict``.
 
     ``sponge`` is the sponge whose contacts it predicts: plans made with the model press with it.
+    ``spacing_range`` (m: lowest, highest) is the point spacing of the clouds it was made for: plans
+    give it clouds in that range (``perception.density``; ``None``: any).
     """
 
     name: str = "model"
     threshold: float = 0.5
     sponge: SpongeSpec = SpongeSpec()
+    spacing_range: tuple[float, float] | None = None
 
     @abc.abstractmethod
     def predict(self, cloud: PointCloud, indices: np.ndarray, yaws: np.ndarray) -> np.ndarray:

@@ -212,6 +212,9 @@ class LearnedContact(ContactModel):
         self.bf16 = native_bf16() if bf16 is None else bf16
         # Trained on a dataset of one sponge (cards from before sponges other than the default: that one).
         self.sponge = SpongeSpec.from_dict(self.card["sponge"]) if "sponge" in self.card else SpongeSpec()
+        # Its training clouds' point spacing (cards from before it was recorded: any).
+        spacing = self.card.get("cloud_spacing_m")
+        self.spacing_range = (spacing["min"], spacing["max"]) if spacing else None
 
     def _probabilities(self, features: np.ndarray, mask: np.ndarray) -> np.ndarray:
         with torch.autocast("cpu", dtype=torch.bfloat16, enabled=self.bf16):

@@ -28,6 +28,13 @@ def file_sha256(path: str | Path) -> str:
     return digest.hexdigest()
 
 
+def cloud_spacing(dataset) -> dict:
+    """Point spacing (m) of the training dishes' clouds: min, median and max (``perception.density``)."""
+    code = SPLIT_NAMES.index("train")
+    values = [float(np.sqrt(d.point_area)) for d in dataset.dishes.values() if np.any(d.presses["split"] == code)]
+    return {"min": min(values), "median": float(np.median(values)), "max": max(values)}
+
+
 def _arrays(dataset, split: str, config: NetConfig):
     """Padded features, labels and masks of every converged press of a split.
 
@@ -212,6 +219,7 @@ def train(data: str | Path, arch: str = "local", out: str | Path = "model", epoc
         "dataset_identity": dataset.identity,
         "sponge": dataset.settings["sponge"],
         "label_rule": dataset.settings["label_rule"],
+        "cloud_spacing_m": cloud_spacing(dataset),
         "seed": seed,
         "epochs_run": len(history),
         "best_epoch": best[2],

@@ -69,8 +69,9 @@ def capture(dish: Dish, n_points: int = 2048, camera: CameraSpec = CameraSpec())
     lo, hi = mesh.bounds
     eye = np.array([(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, hi[2] + camera.height])
     half_fov = np.radians(camera.fov_deg) / 2
-    needed = np.max(np.abs(np.array([lo[:2], hi[:2]]) - eye[:2])) / (eye[2] - hi[2])
-    if needed > np.tan(half_fov) * camera.width / camera.height_px:
+    # Half extents over the height, along x (the image's width) and y (its height, the field of view's side).
+    needed = np.max(np.abs(np.array([lo[:2], hi[:2]]) - eye[:2]), axis=0) / (eye[2] - hi[2])
+    if needed[0] > np.tan(half_fov) * camera.width / camera.height_px or needed[1] > np.tan(half_fov):
         raise InputError(
             f"the dish does not fit the camera's view at height {camera.height} m; raise the camera height"
         )

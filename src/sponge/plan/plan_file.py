@@ -18,7 +18,9 @@ the dish frame: the frame of the cloud the plan was made on, Z up):
   with ``strokes`` by the slides between them too), ``path_length_m`` (open path between press
   points), ``lower_bound`` (fewest presses possible for the target with these candidates, or null),
   ``candidates``, ``unreachable_points``, ``target_used`` (the coverage planned for after
-  ``settings.out_of_reach``; null: every reachable point), ``plan_time_s`` and per-stage ``timings``.
+  ``settings.out_of_reach``; null: every reachable point), ``cloud_points`` and ``point_spacing_m``
+  (the side of the area per point: a large dish gets more points than asked for, see
+  ``perception.density``), ``plan_time_s`` and per-stage ``timings``.
 - ``waypoints``: in visiting order, each with ``cloud_index``, ``position`` (the press point),
   ``normal`` (unit, out of the surface: the tool approaches along -normal), ``yaw_deg`` (the sponge's
   long side turned about the normal from the dish x axis carried onto the tangent plane),
@@ -41,6 +43,7 @@ from scipy.spatial.transform import Rotation
 
 from sponge.exceptions import InputError
 from sponge.perception.camera import PointCloud
+from sponge.perception.density import spacing
 from sponge.plan.planner import Plan, PlanSettings
 from sponge.sim.frames import tool_rotation
 
@@ -81,6 +84,8 @@ def plan_record(plan: Plan, cloud: PointCloud, *, dish: dict, model: dict, spong
         "candidates": plan.candidates,
         "unreachable_points": len(plan.unreachable),
         "target_used": plan.target_used,
+        "cloud_points": len(cloud),
+        "point_spacing_m": round(spacing(cloud), 6),
         "plan_time_s": plan.timings["total"],
         "timings": plan.timings,
         "planner": plan.settings.planner,
