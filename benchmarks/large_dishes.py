@@ -97,7 +97,7 @@ def main():
             plan = plan_coverage(cloud, model, settings, sponge=model.sponge)
             row = dict(dish=name, points=len(cloud), spacing_mm=round(spacing(cloud) * 1000, 2),
                        f1=round(metrics["f1"], 4), precision=round(metrics["precision"], 4),
-                       recall=round(metrics["recall"], 4), presses_scored=metrics["maps"], waypoints=len(plan),
+                       recall=round(metrics["recall"], 4), waypoints=len(plan),
                        predicted_coverage=round(plan.coverage, 4), plan_time_s=round(plan.timings["total"], 2))
             if args.execute:
                 run = execute(dish, cloud, plan.indices, plan.yaws, model.sponge, retries=2)

@@ -329,7 +329,7 @@ def _cloud_for(model, make_cloud, n_points: int):
     if model.spacing_range is None:
         return cloud, sources[-1]
     low, high = model.spacing_range
-    if len(sources) > 1:
+    if len(cloud) != n_points and len(sources) > 1:
         print(f"sponge: note: planning on {len(cloud)} points, {spacing(cloud) * 1000:.1f} mm apart: the model was "
               f"trained on clouds {low * 1000:.1f}-{high * 1000:.1f} mm apart, and {n_points} points would not be",
               file=sys.stderr)
@@ -642,7 +642,9 @@ def build_parser() -> argparse.ArgumentParser:
                     "beside the LP rounding (default 0: none; in 0.3 s it never beat the rounding on the built-in "
                     "and YCB dishes)")
     pl.add_argument("--force", type=float, default=5.0, help="press force in newtons (default 5)")
-    pl.add_argument("--points", type=int, default=2048, help="points in the cloud (default 2048)")
+    pl.add_argument("--points", type=int, default=2048,
+                    help="points in the cloud (default 2048; more or fewer where that many would lie farther "
+                         "apart or closer together than in the model's training clouds)")
     pl.add_argument("--seed", type=int, default=0)
     pl.add_argument("--out", required=True, help="folder for plan.json, plan.png and plan.html")
     pl.add_argument("--json", action="store_true", help="print a one-object JSON summary")

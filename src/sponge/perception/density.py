@@ -28,8 +28,8 @@ def at_density(make_cloud: Callable[[int], PointCloud], n_points: int,
     ``make_cloud(n)`` thins the dish's view to ``n`` points (all of them where the source has fewer).
     The area per point is the visible area over the count, so the count that brings the spacing to
     the nearer end of ``spacing_range`` (m: lowest, highest) follows from the first cloud's. ``None``
-    (a model that takes any density) keeps the first cloud. A source with too few points gives a
-    cloud still sparser than the range: compare ``spacing`` with it.
+    (a model that takes any density) keeps the first cloud, and so does a source that gave fewer
+    points than asked and is still too sparse (compare ``spacing`` with the range).
     """
     cloud = make_cloud(n_points)
     if spacing_range is None:
@@ -37,7 +37,7 @@ def at_density(make_cloud: Callable[[int], PointCloud], n_points: int,
     low, high = spacing_range
     now = spacing(cloud)
     if now > high:
-        return make_cloud(math.ceil(len(cloud) * (now / high) ** 2))
+        return cloud if len(cloud) < n_points else make_cloud(math.ceil(len(cloud) * (now / high) ** 2))
     if now < low:
         return make_cloud(max(1, math.floor(len(cloud) * (now / low) ** 2)))
     return cloud
