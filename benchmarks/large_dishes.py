@@ -28,7 +28,7 @@ from sponge.data.generate import GenerateConfig, generate
 from sponge.data.jobs import TRAIN, parse_dish_spec
 from sponge.geometry.convex import cache_dir
 from sponge.geometry.dishes import bowl, plate, square_dish
-from sponge.geometry.mesh_io import load_dish
+from sponge.geometry.mesh_io import load_dish, write_obj
 from sponge.model.evaluate import evaluate
 from sponge.model.nets import load_model
 from sponge.perception.camera import capture
@@ -47,17 +47,7 @@ def large_meshes() -> dict[str, trimesh.Trimesh]:
     }
 
 
-def write_meshes(folder: Path) -> dict[str, Path]:
-    """Write the meshes as OBJ files (rewritten only when their content changes, so datasets resume)."""
-    folder.mkdir(parents=True, exist_ok=True)
-    paths = {}
-    for name, mesh in large_meshes().items():
-        path = folder / f"{name}.obj"
-        text = trimesh.exchange.obj.export_obj(mesh, include_normals=False, include_texture=False)
-        if not path.is_file() or path.read_text() != text:
-            path.write_text(text)
-        paths[name] = path
-    return paths
+
 
 
 def scored(path: Path, mesh: Path, points: int, presses: int, seed: int, workers: int, model) -> dict:
@@ -81,7 +71,7 @@ def main():
     args = parser.parse_args()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    meshes = write_meshes(cache_dir() / "large_dishes")
+    meshes = {name: write_obj(mesh, cache_dir() / "large_dishes" / f"{name}.obj") for name, mesh in large_meshes().items()}
     print("meshes (Z up): " + ",".join(str(p) for p in meshes.values()), flush=True)
     model = load_model(args.model)
     low, high = model.spacing_range

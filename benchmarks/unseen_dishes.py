@@ -26,6 +26,7 @@ from sponge.data.generate import generate
 from sponge.data.jobs import TRAIN, parse_dish_spec
 from sponge.geometry.convex import cache_dir
 from sponge.geometry.dishes import bowl, plate, stretch_dish
+from sponge.geometry.mesh_io import write_obj
 from sponge.model.evaluate import evaluate
 from sponge.model.nets import load_model
 from sponge.model.rigid import RigidFootprint
@@ -59,17 +60,7 @@ def unseen_meshes() -> dict[str, trimesh.Trimesh]:
     }
 
 
-def write_meshes(folder: Path) -> list[Path]:
-    """Write the meshes as OBJ files (rewritten only when their content changes, so datasets resume)."""
-    folder.mkdir(parents=True, exist_ok=True)
-    paths = []
-    for name, mesh in unseen_meshes().items():
-        path = folder / f"{name}.obj"
-        text = trimesh.exchange.obj.export_obj(mesh, include_normals=False, include_texture=False)
-        if not path.is_file() or path.read_text() != text:
-            path.write_text(text)
-        paths.append(path)
-    return paths
+
 
 
 def _complete(dataset, entries, presses: int) -> bool:
@@ -86,7 +77,7 @@ def main():
     parser.add_argument("--model", default="default", help="local model folder (default: bundled)")
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
-    paths = write_meshes(cache_dir() / "unseen_dishes")
+    paths = [write_obj(mesh, cache_dir() / "unseen_dishes" / f"{name}.obj") for name, mesh in unseen_meshes().items()]
     print("meshes (Z up): " + ",".join(str(p) for p in paths), flush=True)
     data = Path(args.data)
     entries = parse_dish_spec(",".join(str(p) for p in paths), args.seed, TRAIN, "z")

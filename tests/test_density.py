@@ -5,12 +5,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import trimesh
 
 from sponge.cli import main
 from sponge.data import dataset_file
 from sponge.exceptions import InputError
 from sponge.geometry.dishes import make_dish, square_dish
+from sponge.geometry.mesh_io import write_obj
 from sponge.model.nets import load_model
 from sponge.model.train import cloud_spacing
 from sponge.perception.camera import capture
@@ -69,9 +69,7 @@ def test_the_camera_refuses_a_dish_wider_than_its_view_along_either_side():
 
 def test_plan_gives_a_large_dish_more_points_and_flags_a_cloud_too_sparse(tmp_path, capsys, bundled):
     low, high = bundled.spacing_range
-    mesh = tmp_path / "tray.obj"
-    mesh.write_text(trimesh.exchange.obj.export_obj(square_dish(**TRAY).mesh, include_normals=False,
-                                                    include_texture=False))
+    mesh = write_obj(square_dish(**TRAY).mesh, tmp_path / "tray.obj")
     out = tmp_path / "plan"
     assert main(["plan", "--dish", str(mesh), "--centres", "24", "--target", "0.3", "--out", str(out), "--json"]) == 0
     captured = capsys.readouterr()

@@ -70,6 +70,16 @@ def is_mesh_path(name: str) -> bool:
     return Path(name).suffix.lower() in MESH_SUFFIXES or Path(name).exists()
 
 
+def write_obj(mesh: trimesh.Trimesh, path: str | Path) -> Path:
+    """Write ``mesh`` as an OBJ file, left untouched where it already holds that mesh (so datasets of it resume)."""
+    path = Path(path)
+    text = trimesh.exchange.obj.export_obj(mesh, include_normals=False, include_texture=False)
+    if not path.is_file() or path.read_text() != text:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(text)
+    return path
+
+
 def resolve_dish(name_or_path: str, up_axis: str = "z") -> Dish:
     """A built-in dish by family name ("bowl", "plate", "pan", "square"), or a mesh file by path."""
     from sponge.geometry.dishes import FAMILIES, make_dish
