@@ -22,6 +22,7 @@ from sponge.model.nets import load_model
 from sponge.model.rigid import RigidFootprint
 from sponge.model.simulated import SimulatedContact
 from sponge.perception.camera import PointCloud
+from sponge.sim.sponge_body import SpongeSpec
 
 
 def curved_f1(model, dataset) -> float:
@@ -46,7 +47,8 @@ def main():
     parser.add_argument("--oracle-presses", type=int, default=3)
     args = parser.parse_args()
     dataset = dataset_file.load(args.data)
-    models = {"local": load_model(args.local), "rigid": RigidFootprint()}
+    sponge = SpongeSpec.from_dict(dataset.settings["sponge"])  # the rigid footprint and the oracle of the data's sponge
+    models = {"local": load_model(args.local), "rigid": RigidFootprint(sponge)}
     if args.paper:
         models["paper"] = load_model(args.paper)
     print("| model | seen test F1 | IoU | precision | recall | held-out F1 | moved copies F1 | curved points F1 |")
@@ -62,7 +64,7 @@ def main():
         split = SPLIT_NAMES.index("heldout" if dish.role == "heldout" else "test")
         rows = np.flatnonzero(dish.presses["converged"] & (dish.presses["split"] == split))
         rows = rng.choice(rows, min(args.oracle_presses, len(rows)), replace=False)
-        oracle = SimulatedContact(dish_from_source(dish.source))
+        oracle = SimulatedContact(dish_from_source(dish.source), sponge)
         cloud = PointCloud(dish.points, dish.normals, dish.camera_position, dish.point_area)
         pred.append(oracle.predict_maps(cloud, dish.presses["index"][rows], dish.presses["yaw"][rows]).ravel())
         truth.append(dish.contact_maps()[rows].ravel())

@@ -53,10 +53,10 @@ def main():
         for planner in ("paper", "greedy", "ilp"):
             settings = PlanSettings(planner=planner, target=target, confidence=args.confidence)
             try:
-                plan_coverage(cloud, model, settings)
+                plan_coverage(cloud, model, settings, sponge=model.sponge)
             except InputError:  # out of reach on this dish: every reachable point, as the benchmark does
                 settings = dataclasses.replace(settings, target=None)
-            plans = [plan_coverage(cloud, model, settings) for _ in range(args.repeats)]
+            plans = [plan_coverage(cloud, model, settings, sponge=model.sponge) for _ in range(args.repeats)]
             plan = plans[0]
             time_s = statistics.median(p.timings["total"] for p in plans)
             results[planner] = dict(dish=dish.name, planner=planner, target="max" if settings.target is None else target, waypoints=len(plan), lower_bound=plan.lower_bound,

@@ -18,10 +18,11 @@ import time
 import numpy as np
 import torch
 
-from sponge.check.benchmark import BenchmarkSpec, _learned_models, _model, placement
+from sponge.check.benchmark import BenchmarkSpec, _learned_models, _model, benchmark_spacing, benchmark_sponge, placement
 from sponge.geometry.dishes import place_dish
 from sponge.geometry.mesh_io import resolve_dish
 from sponge.perception.camera import capture
+from sponge.perception.density import at_density
 from sponge.plan.planner import PlanSettings, plan_coverage
 from sponge.sim.press import press
 from sponge.sim.scene import PressScene
@@ -49,12 +50,14 @@ def main() -> None:
     spec = BenchmarkSpec(dishes=(args.dish,), up_axis=args.up_axis, target=0.975, confidence=0.9,
                          out_of_reach="scale", seed=args.seed)
     dish = place_dish(resolve_dish(args.dish, args.up_axis), *placement(args.seed, args.dish, args.placement))
-    cloud = capture(dish, spec.points)
+    learned = _learned_models(spec)
+    sponge = benchmark_sponge(learned)
+    cloud = at_density(lambda n: capture(dish, n), spec.points, benchmark_spacing(learned))
     settings = PlanSettings(planner="ilp", target=spec.target, seed=args.seed + args.placement,
                             confidence=spec.confidence, out_of_reach=spec.out_of_reach)
-    plan = plan_coverage(cloud, _model("local", dish, _learned_models(spec)), settings)
+    plan = plan_coverage(cloud, _model("local", dish, learned, sponge), settings, sponge=sponge)
     graph = SurfaceGraph(cloud)
-    scene = PressScene(dish)
+    scene = PressScene(dish, sponge)
     pairs = list(zip(plan.indices[:-1], plan.yaws[:-1], plan.indices[1:], plan.yaws[1:]))[:args.pairs]
     print(f"{args.dish} seed {args.seed} #{args.placement}: {len(plan)} presses, {len(pairs)} pairs")
     for limit in args.max_turn.split(","):

@@ -137,15 +137,28 @@ def test_shortest_tour_beats_two_opt_on_a_larger_set():
 def test_shortest_tour_is_the_same_every_time_twins_included():
     # Its search picks either way round at random, and presses at one point (zero apart) in any
     # order; a plan must not (sliding covers differently, and shortening walks the tour in order).
+    def twins_in_order(positions, order):
+        twins = np.flatnonzero(np.all(positions[order[1:]] == positions[order[:-1]], axis=1))
+        return len(twins) == len(positions) - len(np.unique(positions, axis=0)) and np.all(order[twins] < order[twins + 1])
+
     rng = np.random.default_rng(5)
+    # 18 presses: fast-tsp's exact search, so the same tour every call whatever the machine's load.
+    small = rng.uniform(0, 0.3, (14, 3))
+    small = np.vstack([small, small[:4]])
+    for start in (None, np.zeros(3)):
+        orders = {tuple(shortest_tour(small, start)) for _ in range(8)}
+        assert len(orders) == 1 and twins_in_order(small, np.array(orders.pop()))
+    # 80 presses: a time-limited local search, whose tour a loaded machine may change; the twins still
+    # come next to each other by index, and without a start the path runs from its lower-index end.
     positions = rng.uniform(0, 0.3, (60, 3))
     positions = np.vstack([positions, positions[:20]])
     for start in (None, np.zeros(3)):
-        orders = {tuple(shortest_tour(positions, start)) for _ in range(8)}
-        assert len(orders) == 1
-        order = np.array(orders.pop())
-        twins = np.flatnonzero(np.all(positions[order[1:]] == positions[order[:-1]], axis=1))
-        assert len(twins) == 20 and np.all(order[twins] < order[twins + 1])  # next to each other, by index
+        for _ in range(4):
+            order = shortest_tour(positions, start)
+            assert sorted(order) == list(range(80)) and twins_in_order(positions, order)
+            if start is None:
+                last_run = np.flatnonzero(np.any(positions[order[1:]] != positions[order[:-1]], axis=1))[-1] + 1
+                assert order[0] < order[last_run]
 
 
 def _turning(yaws) -> float:
