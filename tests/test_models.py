@@ -16,7 +16,7 @@ from sponge.model.evaluate import evaluate, yaw_after_transform
 from sponge.model.heightmap import _conv, bilinear_upsample, canonical_mirror, conv_of_concatenated, patch_batch
 from sponge.model.nets import LearnedContact, NetConfig, build_net, load_model
 from sponge.model.rigid import RigidFootprint
-from sponge.model.train import contact_kept_subsample, mirrored, train
+from sponge.model.train import cloud_spacing, contact_kept_subsample, mirrored, train
 from sponge.perception.camera import PointCloud
 from sponge.sim.frames import tool_rotation
 from sponge.sim.sponge_body import SpongeSpec
@@ -207,6 +207,23 @@ def test_training_learns_and_round_trips(tiny_dataset, tmp_path):
         train(tiny_dataset, arch="paper", out=tmp_path / "m3", epochs=1, init=tmp_path / "m", log=logs.append)
     # Weights are plain tensors: they load with weights_only=True.
     assert all(isinstance(v, torch.Tensor) for v in torch.load(tmp_path / "m" / "model.pt", weights_only=True).values())
+
+
+def test_training_on_sparser_clouds_drops_points_and_widens_the_spacing_range(tiny_dataset, tmp_path, capsys):
+    base = cloud_spacing(dataset_file.load(tiny_dataset))
+    plain = train(tiny_dataset, out=tmp_path / "plain", epochs=1, log=lambda text: None)
+    sparse = train(tiny_dataset, out=tmp_path / "sparse", epochs=1, drop_points=0.5, log=lambda text: None)
+    assert plain.spacing_range == pytest.approx((base["min"], base["max"]))
+    assert sparse.spacing_range == pytest.approx((base["min"], base["max"] / np.sqrt(0.5)))
+    assert load_model(tmp_path / "sparse").spacing_range == sparse.spacing_range  # through the card
+    assert sparse.card["settings"]["drop_points"] == 0.5
+    # The same seed: the weights differ only because the patches lost points.
+    assert any(not torch.equal(a, b) for a, b in zip(plain.net.state_dict().values(), sparse.net.state_dict().values()))
+    for bad in (["--drop-points", "0.95"], ["--arch", "paper", "--drop-points", "0.3"]):
+        out = tmp_path / "refused"
+        assert main(["train", "--data", str(tiny_dataset), *bad, "--out", str(out)]) == 2 and not out.exists()
+        err = capsys.readouterr().err.strip()
+        assert "drop" in err and "\n" not in err
 
 
 def test_evaluate_model_cli(tiny_dataset, tmp_path, capsys):

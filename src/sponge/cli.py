@@ -185,7 +185,7 @@ def cmd_train(args) -> int:
     train(args.data, arch=args.arch, out=args.out, epochs=args.epochs, batch=args.batch, lr=args.lr,
           patience=args.patience, seed=args.seed, max_minutes=args.max_minutes, command=["sponge", *sys.argv[1:]],
           init=args.init, backbone=args.backbone, symmetry=args.symmetry, teacher=args.teacher,
-          teacher_weight=args.teacher_weight)
+          teacher_weight=args.teacher_weight, drop_points=args.drop_points)
     return 0
 
 
@@ -604,6 +604,9 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--init", help="start from this trained model folder (same --arch) and train further")
     t.add_argument("--teacher", help="distil this trained model folder: targets mix each label with its "
                                      "probability (height-map models of the same grid)")
+    t.add_argument("--drop-points", type=float, default=0.0,
+                   help="height map: drop a random share of each training patch's points, up to this (0 to 0.9), "
+                        "to learn clouds sparser than the dataset's")
     t.add_argument("--teacher-weight", type=float, default=0.5,
                    help="share of the teacher's probability in each target, 0 to 1 (default 0.5)")
     t.set_defaults(func=cmd_train)

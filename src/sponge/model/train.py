@@ -28,11 +28,15 @@ def file_sha256(path: str | Path) -> str:
     return digest.hexdigest()
 
 
-def cloud_spacing(dataset) -> dict:
-    """Point spacing (m) of the training dishes' clouds: min, median and max (``perception.density``)."""
+def cloud_spacing(dataset, drop_points: float = 0.0) -> dict:
+    """Point spacing (m) of the training dishes' clouds: min, median and max (``perception.density``).
+
+    With ``drop_points`` the sparsest patches trained on had that share of their points fewer: the
+    max grows by ``1 / sqrt(1 - drop_points)``.
+    """
     code = SPLIT_NAMES.index("train")
     values = [float(np.sqrt(d.point_area)) for d in dataset.dishes.values() if np.any(d.presses["split"] == code)]
-    return {"min": min(values), "median": float(np.median(values)), "max": max(values)}
+    return {"min": min(values), "median": float(np.median(values)), "max": float(max(values) / np.sqrt(1 - drop_points))}
 
 
 def _arrays(dataset, split: str, config: NetConfig):
@@ -121,22 +125,28 @@ def train(data: str | Path, arch: str = "local", out: str | Path = "model", epoc
           lr: float = 2e-3, patience: int = 10, seed: int = 0, max_minutes: float | None = None,
           log=print, command: list[str] | None = None, init: str | Path | None = None,
           backbone: str = "heightmap", symmetry: str = "average", teacher: str | Path | None = None,
-          teacher_weight: float = 0.5) -> LearnedContact:
+          teacher_weight: float = 0.5, drop_points: float = 0.0) -> LearnedContact:
     """Train, keep the epoch with the best validation F1, tune the threshold on validation, save.
 
     ``init`` starts from a trained model folder's weights (same architecture) to train further; a
     height-map model may be of another sponge (its weights then start a model for this dataset's).
     ``teacher`` (a trained model folder) distils it: each training point's target mixes its label with
     the teacher's probability, ``teacher_weight`` of the latter. Validation always scores the labels.
+    ``drop_points`` (height map only): each training patch loses a random share of its points, up to
+    this, as if its cloud were sparser; the card's spacing range grows to match.
     Returns the trained model (also written to ``out`` with its model card).
     """
     if not 0.0 <= teacher_weight <= 1.0:
         raise InputError(f"the teacher's weight must be in [0, 1], got {teacher_weight}")
+    if not 0.0 <= drop_points <= 0.9:
+        raise InputError(f"the share of points to drop must be in [0, 0.9], got {drop_points}")
     torch.manual_seed(seed)
     rng = np.random.default_rng(seed)
     generator = torch.Generator().manual_seed(seed)
     config = NetConfig(arch=arch, backbone=backbone, symmetry=symmetry)
     net = build_net(config, seed)  # refuses an unknown architecture before the data is read
+    if drop_points and not config.heightmap:
+        raise InputError("--drop-points is for height-map local models (--arch local --backbone heightmap)")
     start = load_model(init) if init is not None else None
     if start is not None and start.config.arch != arch:
         raise InputError(f"--init model is a {start.config.arch!r} model, not {arch!r}")
@@ -183,6 +193,9 @@ def train(data: str | Path, arch: str = "local", out: str | Path = "model", epoc
                 x = mirrored(x, generator)
             elif arch == "paper":  # a PointNet's max-pool barely depends on the point count
                 x, y, m = contact_kept_subsample(x, y, m, TRAIN_POINTS, generator)
+            if drop_points:  # a sparser cloud: each patch without a random share of its points
+                share = torch.rand(len(m), 1, generator=generator) * drop_points
+                m = m & (torch.rand(m.shape, generator=generator) >= share)
             loss = (loss_fn(net(x, m), y) * m).sum() / m.sum()
             optimiser.zero_grad()
             loss.backward()
@@ -211,7 +224,6 @@ def train(data: str | Path, arch: str = "local", out: str | Path = "model", epoc
     f1s = [contact_metrics((scores >= t)[None], truth[None])["f1"] for t in thresholds]
     threshold = float(thresholds[int(np.argmax(f1s))])
     config = dataclasses.replace(config, threshold=threshold)
-    model = LearnedContact(net, config)
     card = {
         "arch": arch,
         "dataset": str(Path(data).name),
@@ -219,7 +231,7 @@ def train(data: str | Path, arch: str = "local", out: str | Path = "model", epoc
         "dataset_identity": dataset.identity,
         "sponge": dataset.settings["sponge"],
         "label_rule": dataset.settings["label_rule"],
-        "cloud_spacing_m": cloud_spacing(dataset),
+        "cloud_spacing_m": cloud_spacing(dataset, drop_points),
         "seed": seed,
         "epochs_run": len(history),
         "best_epoch": best[2],
@@ -236,9 +248,9 @@ def train(data: str | Path, arch: str = "local", out: str | Path = "model", epoc
         "teacher": str(teacher) if teacher is not None else None,
         "teacher_weight": teacher_weight if teacher is not None else None,
         "settings": {"epochs": epochs, "batch": batch, "lr": lr, "patience": patience, "max_minutes": max_minutes,
-                     "train_points": TRAIN_POINTS},
+                     "train_points": TRAIN_POINTS, "drop_points": drop_points},
     }
-    model.card = card
+    model = LearnedContact(net, config, card)  # the card first: it gives the model its sponge and spacing
     model.save(out, card)
     log(f"best epoch {best[2]}: validation F1 {max(f1s):.4f} at threshold {threshold:.3f}; saved to {out}")
     return model
