@@ -19,8 +19,9 @@ the dish frame: the frame of the cloud the plan was made on, Z up):
   points), ``lower_bound`` (fewest presses possible for the target with these candidates, or null),
   ``candidates``, ``unreachable_points``, ``target_used`` (the coverage planned for after
   ``settings.out_of_reach``; null: every reachable point), ``cloud_points`` and ``point_spacing_m``
-  (the side of the area per point: a large dish gets more points than asked for, see
-  ``perception.density``), ``plan_time_s`` and per-stage ``timings``.
+  (the side of the area per point: a dish gets more or fewer points than asked for where that many
+  would lie outside the model's training spacing, see ``perception.density``), ``plan_time_s`` and
+  per-stage ``timings``.
 - ``waypoints``: in visiting order, each with ``cloud_index``, ``position`` (the press point),
   ``normal`` (unit, out of the surface: the tool approaches along -normal), ``yaw_deg`` (the sponge's
   long side turned about the normal from the dish x axis carried onto the tangent plane),
