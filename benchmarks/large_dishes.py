@@ -3,7 +3,7 @@
 Usage: python benchmarks/large_dishes.py [--presses 40] [--workers 2] [--model default] [--execute]
                                          [--out out/large_dishes]
 
-The training dishes are 12-30 cm across; these three are 38-42 cm (a baking tray, a platter, a wash
+The training dishes are 12-27 cm across; these three are 38-42 cm (a baking tray, a platter, a wash
 basin). At 2048 points their clouds are sparser than any training cloud, which is what `sponge plan`
 now corrects (`perception.density.at_density`: more points, until they lie as close as the model's
 sparsest training cloud's). For each dish, at 2048 points and at the count `at_density` gives:
@@ -45,9 +45,6 @@ def large_meshes() -> dict[str, trimesh.Trimesh]:
         "platter": plate(radius=0.2, rim_height=0.025, rim_width=0.05, floor_radius=0.12).mesh,  # 40 cm
         "basin": bowl(rim_radius=0.19, depth=0.1, bottom_radius=0.07).mesh,  # 38 cm, 10 cm deep
     }
-
-
-
 
 
 def scored(path: Path, mesh: Path, points: int, presses: int, seed: int, workers: int, model) -> dict:

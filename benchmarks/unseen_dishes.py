@@ -60,9 +60,6 @@ def unseen_meshes() -> dict[str, trimesh.Trimesh]:
     }
 
 
-
-
-
 def _complete(dataset, entries, presses: int) -> bool:
     """Whether ``dataset`` holds ``presses`` converged presses of every dish already (then nothing is simulated)."""
     dishes = dataset.dishes
