@@ -31,7 +31,7 @@ from sponge.geometry.dishes import bowl, plate, square_dish
 from sponge.geometry.mesh_io import load_dish, write_obj
 from sponge.model.evaluate import evaluate
 from sponge.model.nets import load_model
-from sponge.perception.camera import capture
+from sponge.perception.camera import look
 from sponge.perception.density import at_density, spacing
 from sponge.plan.planner import PlanSettings, plan_coverage
 
@@ -77,8 +77,8 @@ def main():
     rows = []
     for name, mesh in meshes.items():
         dish = load_dish(mesh, up_axis="z")
-        fitted = at_density(lambda n: capture(dish, n), SPARSE, model.spacing_range)
-        for cloud in (capture(dish, SPARSE), fitted):
+        view = look(dish)
+        for cloud in (view.cloud(SPARSE), at_density(view.cloud, SPARSE, model.spacing_range)):
             metrics = scored(out / f"{name}_{len(cloud)}.h5", mesh, len(cloud), args.presses, args.seed,
                              args.workers, model)
             plan = plan_coverage(cloud, model, settings, sponge=model.sponge)

@@ -21,7 +21,7 @@ from pathlib import Path
 from sponge.exceptions import InputError
 from sponge.geometry.mesh_io import load_dish, resolve_dish
 from sponge.model.nets import load_model
-from sponge.perception.camera import capture
+from sponge.perception.camera import look
 from sponge.perception.density import at_density
 from sponge.plan.planner import PlanSettings, plan_coverage
 
@@ -48,7 +48,7 @@ def main():
     print(f"target {args.target}, model {args.model}")
     print(f"{'dish':10s} {'planner':7s} {'target':>6s} {'waypoints':>9s} {'bound':>5s} {'covered':>8s} {'path m':>7s} {'time s':>7s}")
     for dish in dishes:
-        cloud = at_density(lambda n: capture(dish, n), 2048, model.spacing_range)  # as `sponge plan` sees it
+        cloud = at_density(look(dish).cloud, 2048, model.spacing_range)  # as `sponge plan` sees it
         results = {}
         for planner in ("paper", "greedy", "ilp"):
             settings = PlanSettings(planner=planner, target=target, confidence=args.confidence)

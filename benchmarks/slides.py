@@ -21,7 +21,7 @@ import torch
 from sponge.check.benchmark import BenchmarkSpec, _learned_models, _model, benchmark_spacing, benchmark_sponge, placement
 from sponge.geometry.dishes import place_dish
 from sponge.geometry.mesh_io import resolve_dish
-from sponge.perception.camera import capture
+from sponge.perception.camera import look
 from sponge.perception.density import at_density
 from sponge.plan.planner import PlanSettings, plan_coverage
 from sponge.sim.press import press
@@ -52,7 +52,7 @@ def main() -> None:
     dish = place_dish(resolve_dish(args.dish, args.up_axis), *placement(args.seed, args.dish, args.placement))
     learned = _learned_models(spec)
     sponge = benchmark_sponge(learned)
-    cloud = at_density(lambda n: capture(dish, n), spec.points, benchmark_spacing(learned))
+    cloud = at_density(look(dish).cloud, spec.points, benchmark_spacing(learned))
     settings = PlanSettings(planner="ilp", target=spec.target, seed=args.seed + args.placement,
                             confidence=spec.confidence, out_of_reach=spec.out_of_reach)
     plan = plan_coverage(cloud, _model("local", dish, learned, sponge), settings, sponge=sponge)

@@ -4,7 +4,7 @@ import trimesh
 
 from sponge.exceptions import InputError
 from sponge.geometry.dishes import make_dish
-from sponge.perception.camera import CameraSpec, capture
+from sponge.perception.camera import CameraSpec, capture, look
 
 
 def test_cloud_lies_on_the_visible_surface(bowl, bowl_cloud):
@@ -49,3 +49,11 @@ def test_point_count_area_and_errors():
     with pytest.raises(InputError, match="camera"):
         capture(plate, camera=CameraSpec(height=0.05))
     assert capture(plate, n_points=500).points.tolist() == small.points.tolist()  # deterministic
+    # One look thins to any count: the very clouds ``capture`` makes, and every point seen where more are asked.
+    view = look(plate)
+    for n, cloud in ((500, small), (3000, big)):
+        again = view.cloud(n)
+        assert np.array_equal(again.points, cloud.points) and np.array_equal(again.normals, cloud.normals)
+        assert again.point_area == cloud.point_area
+    every = view.cloud(len(view) + 10)
+    assert len(every) == len(view) and every.point_area * len(every) == pytest.approx(big.point_area * 3000)

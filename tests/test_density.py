@@ -13,7 +13,7 @@ from sponge.geometry.dishes import make_dish, square_dish
 from sponge.geometry.mesh_io import write_obj
 from sponge.model.nets import load_model
 from sponge.model.train import cloud_spacing
-from sponge.perception.camera import capture
+from sponge.perception.camera import capture, look
 from sponge.perception.density import at_density, spacing
 
 DATA = Path(__file__).resolve().parents[1] / "data" / "contact_v5.h5"
@@ -50,13 +50,13 @@ def test_clouds_in_range_are_kept_and_others_made_denser_or_sparser(bundled):
     thinned = at_density(bowl_cloud, 8192, bundled.spacing_range)
     assert len(thinned) < 8192 and spacing(thinned) == pytest.approx(low, rel=0.01) and spacing(thinned) >= low
     # A 42 x 30 cm tray at 2048 points is sparser than any: more points, to the sparsest training cloud.
-    tray = square_dish(**TRAY)
-    sparse = capture(tray, 2048)
+    tray = look(square_dish(**TRAY))  # one look, thinned to each count
+    sparse = tray.cloud(2048)
     assert spacing(sparse) > 1.3 * high
-    fitted = at_density(lambda n: capture(tray, n), 2048, bundled.spacing_range)
+    fitted = at_density(tray.cloud, 2048, bundled.spacing_range)
     assert len(fitted) > 2048 and spacing(fitted) <= high and spacing(fitted) == pytest.approx(high, rel=0.01)
     # A model that takes any density (the rigid footprint, the physics) gets the cloud as asked.
-    assert len(at_density(lambda n: capture(tray, n), 2048, None)) == 2048
+    assert len(at_density(tray.cloud, 2048, None)) == 2048
 
 
 def test_the_camera_refuses_a_dish_wider_than_its_view_along_either_side():

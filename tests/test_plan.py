@@ -13,7 +13,7 @@ from sponge.geometry.dishes import dish_from_source, make_dish, place_dish
 from sponge.model.measured import MeasuredWhereKnown
 from sponge.model.rigid import RigidFootprint
 from sponge.perception.camera import capture
-from sponge.perception.cloud_io import cloud_from_points
+from sponge.perception.cloud_io import cloud_from_points, view_from_points
 from sponge.plan.candidates import candidates_at, fits
 from sponge.plan.cover import (check_reachable, covered_by, greedy_cover, ilp_cover, lp_relaxation,
                                needed_points, random_covers, rounded_cover)
@@ -305,6 +305,12 @@ def test_cloud_from_points_estimates_area_per_point(plate_cloud):
     again = cloud_from_points(plate_cloud.points)
     assert again.point_area == pytest.approx(plate_cloud.point_area, rel=0.25)
     assert np.all(np.sum(again.normals * plate_cloud.normals, axis=1) > 0.9)
+    # Thinned from one view: the clouds ``cloud_from_points`` makes, the area measured on each.
+    view = view_from_points(plate_cloud.points)
+    thinned = view.cloud(1000)
+    assert np.array_equal(thinned.points, cloud_from_points(plate_cloud.points, n_points=1000).points)
+    assert np.array_equal(view.cloud(4096).points, again.points)  # no more points than the view has
+    assert thinned.point_area * 1000 == pytest.approx(again.point_area * len(again), rel=0.05)
 
 
 def run(*args):

@@ -20,7 +20,7 @@ def bowl_scan():
 def test_segmented_scan_is_the_dish_standing_on_the_table(bowl_scan):
     dish, points, pose = bowl_scan
     seg = segment_scan(points)
-    cloud = seg.cloud
+    cloud = seg.view.cloud(2048)
     assert len(cloud) == 2048
     # Back to the world: the kept points lie on the bowl (2 % outliers and 1 mm noise were added).
     table_to_scan = np.linalg.inv(seg.scan_to_table)

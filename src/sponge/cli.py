@@ -250,7 +250,7 @@ def cmd_plan(args) -> int:
     import dataclasses
 
     from sponge.geometry.dishes import place_dish
-    from sponge.perception.camera import capture
+    from sponge.perception.camera import look, sees_enough
     from sponge.plan.plan_file import plan_record
     from sponge.plan.planner import PLANNERS, PlanSettings, plan_coverage
     from sponge.sim.press import PressSpec
@@ -276,19 +276,17 @@ def cmd_plan(args) -> int:
     if out.exists() and not out.is_dir():
         raise SpongeError(f"--out {args.out!r} is a file; give a folder for plan.json, plan.png and plan.html")
     camera = _floats(args.camera_pos, 3, "--camera-pos") if args.camera_pos else None
+    n_points = _points(args.points)
     if args.cloud is not None and args.segmented:
-        from sponge.perception.cloud_io import load_cloud
+        from sponge.perception.cloud_io import read_cloud_view
 
-        def make_cloud(n):
-            return load_cloud(args.cloud, args.up_axis, camera, n_points=n)
+        view, source = read_cloud_view(args.cloud, args.up_axis, camera)
         name = Path(args.cloud).stem
     elif args.cloud is not None:
-        from sponge.perception.scan import load_scan
+        from sponge.perception.scan import read_scan_view
 
         crop = _floats(args.crop, 6, "--crop") if args.crop else None
-
-        def make_cloud(n):
-            return load_scan(args.cloud, camera or (0.0, 0.0, 0.0), crop, n_points=n)
+        view, source = read_scan_view(args.cloud, camera or (0.0, 0.0, 0.0), crop)
         name = Path(args.cloud).stem
     else:
         from sponge.geometry.mesh_io import resolve_dish
@@ -297,11 +295,9 @@ def cmd_plan(args) -> int:
         if args.place:
             yaw, *shift = _floats(args.place, 4, "--place")
             dish = place_dish(dish, yaw, shift)
-
-        def make_cloud(n):
-            return capture(dish, n_points=n), dish.source
+        view, source = sees_enough(look(dish), n_points), dish.source
         name = dish.name
-    cloud, source = _cloud_for(model, make_cloud, _points(args.points))
+    cloud = _cloud_for(model, view, n_points)
     plan = plan_coverage(cloud, model, settings, start, sponge, press)
     record = plan_record(plan, cloud, dish={"name": name, "source": source}, model=_model_record(args.model, model),
                          sponge=dataclasses.asdict(sponge), press=press.to_dict(), start=start,
@@ -309,27 +305,20 @@ def cmd_plan(args) -> int:
     return _write_plan(out, record, plan, cloud, model.name, sponge.size, start, args.json)
 
 
-def _cloud_for(model, make_cloud, n_points: int):
-    """``make_cloud(n)`` (a cloud and its source record) as dense as ``model``'s training clouds; notes on stderr.
+def _cloud_for(model, view, n_points: int):
+    """``view`` thinned to a cloud as dense as ``model``'s training clouds; notes on stderr.
 
     A dish on which ``n_points`` would lie farther apart or closer together than in the model's
-    training clouds gets more or fewer points (``perception.density``); a source that cannot give
+    training clouds gets more or fewer points (``perception.density``); a view that cannot give
     enough is planned as it is, with a warning.
     """
     from sponge.perception.density import at_density, spacing
 
-    sources = []
-
-    def made(n):
-        cloud, source = make_cloud(n)
-        sources.append(source)
-        return cloud
-
-    cloud = at_density(made, n_points, model.spacing_range)
+    cloud = at_density(view.cloud, n_points, model.spacing_range)
     if model.spacing_range is None:
-        return cloud, sources[-1]
+        return cloud
     low, high = model.spacing_range
-    if len(cloud) != n_points and len(sources) > 1:
+    if len(cloud) != min(n_points, len(view)):
         print(f"sponge: note: planning on {len(cloud)} points, {spacing(cloud) * 1000:.1f} mm apart: the model was "
               f"trained on clouds {low * 1000:.1f}-{high * 1000:.1f} mm apart, and {n_points} points would not be",
               file=sys.stderr)
@@ -337,7 +326,7 @@ def _cloud_for(model, make_cloud, n_points: int):
         print(f"sponge: warning: the cloud's points lie {spacing(cloud) * 1000:.1f} mm apart, sparser than the "
               f"model's training clouds (at most {high * 1000:.1f} mm): its contact maps are less reliable; "
               "give a denser cloud", file=sys.stderr)
-    return cloud, sources[-1]
+    return cloud
 
 
 def _write_plan(out: Path, record: dict, plan, cloud, model_name: str, sponge_size, start, as_json: bool,

@@ -20,7 +20,7 @@ from sponge.check.repair import repairer
 from sponge.exceptions import InputError
 from sponge.geometry.dishes import Dish, place_dish
 from sponge.geometry.mesh_io import resolve_dish
-from sponge.perception.camera import capture
+from sponge.perception.camera import look, sees_enough
 from sponge.perception.density import at_density
 from sponge.plan.candidates import DEFAULT_YAWS_DEG
 from sponge.plan.plan_file import write_json
@@ -204,7 +204,7 @@ def _run_placement(spec: BenchmarkSpec, dish_name: str, base: Dish, k: int, todo
     """Plan and execute placement ``k`` of a dish with every (model, planner) in ``todo``; ``keep(row)`` each."""
     yaw, shift = placement(spec.seed, dish_name, k)
     dish = place_dish(base, yaw, shift)
-    cloud = at_density(lambda n: capture(dish, n), spec.points, benchmark_spacing(learned))
+    cloud = at_density(sees_enough(look(dish), spec.points).cloud, spec.points, benchmark_spacing(learned))
     sponge = benchmark_sponge(learned)
     models = {name: _model(name, dish, learned, sponge) for name in {m for m, _ in todo}}
     for model_name, planner in todo:

@@ -3,7 +3,8 @@
 The cloud is what every label, model and plan lives on, so it is made the way a real sensor's would
 be: rays from a pinhole camera above the dish hit only what is visible, normals are estimated from
 the points (not taken from the mesh) and oriented toward the camera, and the cloud is thinned to N
-points by farthest-point sampling.
+points by farthest-point sampling. What the camera sees before the thinning is a ``View``, so that
+clouds of several sizes can be thinned from one look (``perception.density``).
 """
 
 from __future__ import annotations
@@ -61,8 +62,64 @@ class PointCloud:
         return int(np.argmin(np.linalg.norm(self.points - xyz, axis=1)))
 
 
+@dataclasses.dataclass(frozen=True, eq=False)
+class View:
+    """Everything a camera sees of a dish, before it is thinned to a cloud of N points.
+
+    Attributes:
+        points: (m, 3) float positions in the dish frame (m).
+        normals: (m, 3) float normals, oriented toward the camera.
+        camera_position: (3,) float.
+        visible_area: The visible surface area (m^2), or None where it is measured on each thinned
+            cloud (``cloud_io.area_per_point``: clouds from files, which carry no image).
+    """
+
+    points: np.ndarray
+    normals: np.ndarray
+    camera_position: np.ndarray
+    visible_area: float | None = None
+
+    def __len__(self) -> int:
+        return len(self.points)
+
+    def cloud(self, n_points: int) -> PointCloud:
+        """The view thinned to ``n_points`` by farthest-point sampling (all of it where it has no more)."""
+        import open3d as o3d
+
+        points, normals = self.points, self.normals
+        if n_points < len(points):
+            cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points))
+            cloud.normals = o3d.utility.Vector3dVector(normals)
+            cloud = cloud.farthest_point_down_sample(n_points)
+            points, normals = np.asarray(cloud.points), np.asarray(cloud.normals)
+        points = points.copy()
+        normals = normals / np.maximum(np.linalg.norm(normals, axis=1, keepdims=True), 1e-12)
+        if self.visible_area is None:
+            from sponge.perception.cloud_io import area_per_point
+
+            point_area = area_per_point(points, self.camera_position)
+        else:
+            point_area = self.visible_area / len(points)
+        return PointCloud(points=points, normals=normals, camera_position=self.camera_position, point_area=point_area)
+
+
 def capture(dish: Dish, n_points: int = 2048, camera: CameraSpec = CameraSpec()) -> PointCloud:
     """Render ``dish`` with the top-down camera and return an ``n_points`` cloud."""
+    return sees_enough(look(dish, camera), n_points).cloud(n_points)
+
+
+def sees_enough(view: View, n_points: int) -> View:
+    """``view``, or an error where the camera saw fewer than ``n_points`` points of the dish."""
+    if len(view) < n_points:
+        raise InputError(
+            f"the camera sees only {len(view)} points of the dish, fewer than the {n_points} asked for; "
+            "lower --points or the camera height"
+        )
+    return view
+
+
+def look(dish: Dish, camera: CameraSpec = CameraSpec()) -> View:
+    """What the top-down camera sees of ``dish``: a point per pixel that hits it, normals, the visible area."""
     import open3d as o3d
 
     mesh = dish.mesh
@@ -92,11 +149,6 @@ def capture(dish: Dish, n_points: int = 2048, camera: CameraSpec = CameraSpec())
     hits = scene.cast_rays(o3d.core.Tensor(rays))
     t_hit = hits["t_hit"].numpy()
     hit = np.isfinite(t_hit)
-    if hit.sum() < n_points:
-        raise InputError(
-            f"the camera sees only {int(hit.sum())} points of the dish, fewer than the {n_points} asked for; "
-            "lower --points or the camera height"
-        )
     points = eye + directions[hit] * t_hit[hit, None]
 
     # Visible area: each pixel's footprint, divided by the cosine of the incidence angle.
@@ -110,12 +162,5 @@ def capture(dish: Dish, n_points: int = 2048, camera: CameraSpec = CameraSpec())
     cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points))
     cloud.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(camera.normal_radius, camera.normal_neighbours))
     cloud.orient_normals_towards_camera_location(eye)
-    cloud = cloud.farthest_point_down_sample(n_points)
-    normals = np.asarray(cloud.normals)
-    normals = normals / np.linalg.norm(normals, axis=1, keepdims=True)
-    return PointCloud(
-        points=np.asarray(cloud.points).copy(),
-        normals=normals,
-        camera_position=eye,
-        point_area=visible_area / n_points,
-    )
+    return View(points=np.asarray(cloud.points).copy(), normals=np.asarray(cloud.normals).copy(), camera_position=eye,
+                visible_area=visible_area)

@@ -14,7 +14,7 @@ import numpy as np
 
 from sponge.exceptions import InputError
 from sponge.geometry.mesh_io import MAX_DISH_SIZE_M, up_axis_rotation
-from sponge.perception.camera import CameraSpec, PointCloud
+from sponge.perception.camera import CameraSpec, PointCloud, View
 
 CLOUD_SUFFIXES = (".npy", ".xyz", ".txt", ".ply", ".pcd")
 
@@ -50,6 +50,15 @@ def read_points(path: str | Path) -> tuple[np.ndarray, np.ndarray | None]:
 def cloud_from_points(points: np.ndarray, normals: np.ndarray | None = None, camera_position=None,
                       n_points: int = 2048, camera: CameraSpec = CameraSpec()) -> PointCloud:
     """A ``PointCloud`` from raw points: checked, thinned to ``n_points``, normals toward the camera."""
+    return view_from_points(points, normals, camera_position, camera).cloud(n_points)
+
+
+def view_from_points(points: np.ndarray, normals: np.ndarray | None = None, camera_position=None,
+                     camera: CameraSpec = CameraSpec()) -> View:
+    """A ``View`` of raw points, to be thinned: checked, normals estimated where missing and turned toward the camera.
+
+    Without ``camera_position`` the camera is put ``camera.height`` above the cloud's centre.
+    """
     import open3d as o3d
 
     points = np.asarray(points, dtype=float)
@@ -70,15 +79,10 @@ def cloud_from_points(points: np.ndarray, normals: np.ndarray | None = None, cam
     else:
         cloud.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(camera.normal_radius, camera.normal_neighbours))
     cloud.orient_normals_towards_camera_location(eye)
-    if len(points) > n_points:
-        cloud = cloud.farthest_point_down_sample(n_points)
-    pts = np.asarray(cloud.points).copy()
-    nrm = np.asarray(cloud.normals).copy()
-    nrm /= np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-12)
-    return PointCloud(pts, nrm, eye, _area_per_point(pts, eye))
+    return View(np.asarray(cloud.points).copy(), np.asarray(cloud.normals).copy(), eye)
 
 
-def _area_per_point(points: np.ndarray, camera_position: np.ndarray) -> float:
+def area_per_point(points: np.ndarray, camera_position: np.ndarray) -> float:
     """Visible surface area per point: the cloud triangulated as the camera sees it, divided by N.
 
     Triangles of the Delaunay triangulation in the image plane (seen from the camera, roughly top
@@ -102,11 +106,17 @@ def _area_per_point(points: np.ndarray, camera_position: np.ndarray) -> float:
 
 def load_cloud(path: str | Path, up_axis: str = "z", camera_position=None, n_points: int = 2048) -> tuple[PointCloud, dict]:
     """A dish's cloud from a file, and its ``source`` record (path, hash, up axis)."""
+    view, source = read_cloud_view(path, up_axis, camera_position)
+    return view.cloud(n_points), source
+
+
+def read_cloud_view(path: str | Path, up_axis: str = "z", camera_position=None) -> tuple[View, dict]:
+    """``load_cloud`` before the thinning: the file's points as a ``View``, and its ``source`` record."""
     rotation = up_axis_rotation(up_axis)
     points, normals = read_points(path)
     points = points @ rotation.T
     normals = None if normals is None else normals @ rotation.T
-    cloud = cloud_from_points(points, normals, camera_position, n_points)
+    view = view_from_points(points, normals, camera_position)
     source = {"cloud_path": str(Path(path).resolve()), "sha256": hashlib.sha256(Path(path).read_bytes()).hexdigest(),
               "up_axis": up_axis}
-    return cloud, source
+    return view, source

@@ -25,7 +25,8 @@ def at_density(make_cloud: Callable[[int], PointCloud], n_points: int,
                spacing_range: tuple[float, float] | None) -> PointCloud:
     """``make_cloud(n_points)``, or ``make_cloud`` of another count where that one's spacing is out of range.
 
-    ``make_cloud(n)`` thins the dish's view to ``n`` points (all of them where the source has fewer).
+    ``make_cloud(n)`` thins the dish's view to ``n`` points (all of them where the source has fewer):
+    ``View.cloud``, so that a second count costs a thinning, not another look or segmentation.
     The area per point is the visible area over the count, so the count that brings the spacing to
     the nearer end of ``spacing_range`` (m: lowest, highest) follows from the first cloud's. ``None``
     (a model that takes any density) keeps the first cloud, and so does a source that gave fewer

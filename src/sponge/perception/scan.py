@@ -4,7 +4,7 @@ Steps (Open3D): drop non-finite points, optionally crop, thin to a voxel grid, f
 largest plane (RANSAC), keep what stands above it, remove statistical outliers, keep the largest
 cluster (DBSCAN), and express it in the *table frame*: origin on the table under the dish, Z along
 the table's normal toward the camera, X along the sensor's x axis laid on the table. Normals are
-estimated and oriented toward the camera, and the cloud is thinned to N points.
+estimated and oriented toward the camera (a ``View``), and the cloud is thinned to N points.
 """
 
 from __future__ import annotations
@@ -14,8 +14,8 @@ import dataclasses
 import numpy as np
 
 from sponge.exceptions import InputError
-from sponge.perception.camera import PointCloud
-from sponge.perception.cloud_io import cloud_from_points
+from sponge.perception.camera import PointCloud, View
+from sponge.perception.cloud_io import view_from_points
 
 
 @dataclasses.dataclass(frozen=True)
@@ -46,18 +46,18 @@ class SegmentedScan:
     """The dish cut out of a scan.
 
     Attributes:
-        cloud: The dish's cloud in the table frame.
+        view: The dish's points in the table frame, to be thinned to a cloud (``View.cloud``).
         scan_to_table: (4, 4) transform from the scan's frame to the table frame.
         counts: Points at each step: "scan", "voxels" (after thinning), "table", "dish".
     """
 
-    cloud: PointCloud
+    view: View
     scan_to_table: np.ndarray
     counts: dict
 
 
-def segment_scan(points: np.ndarray, camera_position=(0.0, 0.0, 0.0), n_points: int = 2048,
-                 spec: ScanSpec = ScanSpec(), seed: int = 0) -> SegmentedScan:
+def segment_scan(points: np.ndarray, camera_position=(0.0, 0.0, 0.0), spec: ScanSpec = ScanSpec(),
+                 seed: int = 0) -> SegmentedScan:
     """Cut the dish out of a scene scan (see the module docstring). ``camera_position`` in the scan frame."""
     import open3d as o3d
 
@@ -100,7 +100,7 @@ def segment_scan(points: np.ndarray, camera_position=(0.0, 0.0, 0.0), n_points: 
     scan_to_table = table_frame(normal, offset, dish)
     in_table = dish @ scan_to_table[:3, :3].T + scan_to_table[:3, 3]
     eye = scan_to_table[:3, :3] @ camera + scan_to_table[:3, 3]
-    return SegmentedScan(cloud_from_points(in_table, None, eye, n_points), scan_to_table, counts)
+    return SegmentedScan(view_from_points(in_table, None, eye), scan_to_table, counts)
 
 
 def table_frame(normal: np.ndarray, offset: float, dish: np.ndarray) -> np.ndarray:
@@ -122,14 +122,20 @@ def table_frame(normal: np.ndarray, offset: float, dish: np.ndarray) -> np.ndarr
 
 def load_scan(path, camera_position=(0.0, 0.0, 0.0), crop=None, n_points: int = 2048) -> tuple[PointCloud, dict]:
     """The dish's cloud from a scene scan file (any format ``read_points`` takes), and its ``source``."""
+    view, source = read_scan_view(path, camera_position, crop)
+    return view.cloud(n_points), source
+
+
+def read_scan_view(path, camera_position=(0.0, 0.0, 0.0), crop=None) -> tuple[View, dict]:
+    """``load_scan`` before the thinning: the dish cut out of the scan as a ``View``, and its ``source``."""
     import hashlib
     from pathlib import Path
 
     from sponge.perception.cloud_io import read_points
 
     points, _ = read_points(path)  # a scene's normals are re-estimated on the dish alone
-    segmented = segment_scan(points, camera_position, n_points, ScanSpec(crop=None if crop is None else tuple(crop)))
+    segmented = segment_scan(points, camera_position, ScanSpec(crop=None if crop is None else tuple(crop)))
     source = {"cloud_path": str(Path(path).resolve()), "sha256": hashlib.sha256(Path(path).read_bytes()).hexdigest(),
               "scan_to_dish": np.round(segmented.scan_to_table, 9).tolist(),
               "camera_position": [float(v) for v in camera_position], "segmentation": segmented.counts}
-    return segmented.cloud, source
+    return segmented.view, source
