@@ -118,6 +118,23 @@ def test_maps_do_not_depend_on_how_many_are_predicted_at_once(bowl_cloud, config
     assert alone[alone > 0].std() > 1e-4  # untrained, yet the maps vary more than the tolerance
 
 
+def test_batches_side_by_side_give_the_maps_of_one_batch_at_a_time(bowl_cloud):
+    rng = np.random.default_rng(3)
+    indices, yaws = rng.integers(0, len(bowl_cloud), 40), rng.uniform(-1.5, 1.5, 40)
+    model = load_model("default")
+    before = torch.get_num_threads()
+    try:
+        torch.set_num_threads(1)
+        one_thread = model.predict(bowl_cloud, indices, yaws, batch=4)
+        torch.set_num_threads(2)
+        side_by_side = model.predict(bowl_cloud, indices, yaws, batch=4)  # 10 batches on two threads
+        assert torch.get_num_threads() == 2 and torch.is_grad_enabled()  # as they were
+    finally:
+        torch.set_num_threads(before)
+    assert np.array_equal(side_by_side, one_thread)
+    assert (one_thread >= model.threshold).sum(axis=1).min() > 10  # every map has a patch (rim presses: ~20 points)
+
+
 @pytest.mark.parametrize("backbone, symmetry", [("heightmap", "average"), ("heightmap", "canonical"),
                                                ("pointnet", "average")])
 def test_local_model_is_pose_invariant_and_paper_model_is_not(bowl, bowl_cloud, backbone, symmetry):

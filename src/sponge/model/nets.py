@@ -18,6 +18,7 @@ import copy
 import dataclasses
 import json
 import os
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -34,6 +35,10 @@ from sponge.sim.sponge_body import SpongeSpec
 
 ARCHS = ("local", "paper")
 BACKBONES = ("heightmap", "pointnet")
+# Fewer batches than this run one after the other: the threads side by side cost their start and
+# PyTorch's thread count set twice (which clears oneDNN's cache), 20-50 ms a call, which made the
+# paper planner's 50-map steps 1.4x slower.
+SIDE_BY_SIDE_BATCHES = 4
 
 
 class _Join(nn.Module):
@@ -221,42 +226,65 @@ class LearnedContact(ContactModel):
             logits = self.inference_net(torch.from_numpy(features), torch.from_numpy(mask))
         return torch.sigmoid(logits.float()).numpy()
 
-    @torch.no_grad()
     def predict(self, cloud: PointCloud, indices, yaws, batch: int | None = None) -> np.ndarray:
-        """(K, N) contact probabilities, ``batch`` maps at a time (default: ``NetConfig.predict_batch``)."""
+        """(K, N) contact probabilities, ``batch`` maps at a time (default: ``NetConfig.predict_batch``).
+
+        With several of PyTorch's threads and at least ``SIDE_BY_SIDE_BATCHES`` batches, the batches
+        run side by side, one thread each: 1.2x the maps per second of one batch at a time on all
+        threads, whose small convolutions leave the cores waiting on each other and on the patches'
+        numpy work (``BENCHMARKS.md``); each map's numbers are the same either way.
+        """
         indices, yaws = np.asarray(indices, dtype=int), np.asarray(yaws, dtype=float)
         batch = batch or self.config.predict_batch
         out = np.zeros((len(indices), len(cloud)), dtype=np.float32)
-        for start in range(0, len(indices), batch):
-            chunk = range(start, min(start + batch, len(indices)))
-            if self.config.heightmap:
-                feats, mask, crops = patch_batch(cloud.points, cloud.normals, indices[chunk], yaws[chunk],
-                                                 self.net.half_width, self.config.reach)
-                probs = self._probabilities(feats, mask)
-                for row, (k, crop) in enumerate(zip(chunk, crops)):
-                    out[k, crop] = probs[row, : len(crop)]
-                continue
-            if self.config.arch == "paper":
-                scale = self.config.coord_scale
-                feats = np.stack([paper_inputs(cloud.points, cloud.normals, indices[k], yaws[k], scale) for k in chunk])
-                mask = np.ones(feats.shape[:2], dtype=bool)
-                out[start:start + len(chunk)] = self._probabilities(feats, mask)
-                continue
-            patches = [local_inputs(cloud.points, cloud.normals, indices[k], yaws[k], self.config) for k in chunk]
-            width = max(len(p[1]) for p in patches)
-            feats = np.zeros((len(patches), width, self.config.in_dim), dtype=np.float32)
-            mask = np.zeros((len(patches), width), dtype=bool)
-            for row, (f, sampled, _, _) in enumerate(patches):
-                feats[row, : len(sampled)] = f
-                mask[row, : len(sampled)] = True
-            probs = self._probabilities(feats, mask)
-            for row, (k, (_, sampled, crop, local)) in enumerate(zip(chunk, patches)):
-                out[k, sampled] = probs[row, : len(sampled)]
-                if len(crop) > len(sampled):  # the rest of the patch: nearest sampled neighbour
-                    rest = np.setdiff1d(crop, sampled, assume_unique=True)
-                    _, nearest = cKDTree(local[sampled]).query(local[rest])
-                    out[k, rest] = probs[row, nearest]
+        chunks = [range(start, min(start + batch, len(indices))) for start in range(0, len(indices), batch)]
+        threads = torch.get_num_threads()
+        if threads < 2 or len(chunks) < SIDE_BY_SIDE_BATCHES:
+            for chunk in chunks:
+                self._predict_chunk(cloud, indices, yaws, chunk, out)
+            return out
+
+        def work(chunk):
+            torch.set_num_threads(1)
+            self._predict_chunk(cloud, indices, yaws, chunk, out)
+
+        try:
+            with ThreadPoolExecutor(min(threads, len(chunks))) as pool:
+                list(pool.map(work, chunks))
+        finally:
+            torch.set_num_threads(threads)  # PyTorch's count is process-wide
         return out
+
+    @torch.no_grad()  # grad mode is per thread: here, in the thread that runs the batch
+    def _predict_chunk(self, cloud: PointCloud, indices, yaws, chunk: range, out: np.ndarray) -> None:
+        """The maps of ``chunk`` (positions in ``indices``) into their rows of ``out``."""
+        if self.config.heightmap:
+            feats, mask, crops = patch_batch(cloud.points, cloud.normals, indices[chunk], yaws[chunk],
+                                             self.net.half_width, self.config.reach)
+            probs = self._probabilities(feats, mask)
+            for row, (k, crop) in enumerate(zip(chunk, crops)):
+                out[k, crop] = probs[row, : len(crop)]
+            return
+        if self.config.arch == "paper":
+            scale = self.config.coord_scale
+            feats = np.stack([paper_inputs(cloud.points, cloud.normals, indices[k], yaws[k], scale) for k in chunk])
+            mask = np.ones(feats.shape[:2], dtype=bool)
+            out[chunk.start:chunk.stop] = self._probabilities(feats, mask)
+            return
+        patches = [local_inputs(cloud.points, cloud.normals, indices[k], yaws[k], self.config) for k in chunk]
+        width = max(len(p[1]) for p in patches)
+        feats = np.zeros((len(patches), width, self.config.in_dim), dtype=np.float32)
+        mask = np.zeros((len(patches), width), dtype=bool)
+        for row, (f, sampled, _, _) in enumerate(patches):
+            feats[row, : len(sampled)] = f
+            mask[row, : len(sampled)] = True
+        probs = self._probabilities(feats, mask)
+        for row, (k, (_, sampled, crop, local)) in enumerate(zip(chunk, patches)):
+            out[k, sampled] = probs[row, : len(sampled)]
+            if len(crop) > len(sampled):  # the rest of the patch: nearest sampled neighbour
+                rest = np.setdiff1d(crop, sampled, assume_unique=True)
+                _, nearest = cKDTree(local[sampled]).query(local[rest])
+                out[k, rest] = probs[row, nearest]
 
     def save(self, folder: str | Path, card: dict) -> None:
         folder = Path(folder)
