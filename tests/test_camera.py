@@ -46,8 +46,8 @@ def test_point_count_area_and_errors():
     assert 0.95 * np.pi * 0.13**2 < big.point_area * 3000 < 1.2 * np.pi * 0.13**2
     with pytest.raises(InputError, match="points"):
         capture(plate, n_points=10**7)
-    with pytest.raises(InputError, match="camera"):
-        capture(plate, camera=CameraSpec(height=0.05))
+    close = capture(plate, n_points=500, camera=CameraSpec(height=0.05))  # too close to see it whole: rises
+    assert close.camera_position[2] > 0.3 and close.point_area * 500 == pytest.approx(small.point_area * 500, rel=0.02)
     assert capture(plate, n_points=500).points.tolist() == small.points.tolist()  # deterministic
     # One look thins to any count: the very clouds ``capture`` makes, and every point seen where more are asked.
     view = look(plate)

@@ -8,7 +8,6 @@ import pytest
 
 from sponge.cli import main
 from sponge.data import dataset_file
-from sponge.exceptions import InputError
 from sponge.geometry.dishes import make_dish, square_dish
 from sponge.geometry.mesh_io import write_obj
 from sponge.model.nets import load_model
@@ -59,12 +58,20 @@ def test_clouds_in_range_are_kept_and_others_made_denser_or_sparser(bundled):
     assert len(at_density(tray.cloud, 2048, None)) == 2048
 
 
-def test_the_camera_refuses_a_dish_wider_than_its_view_along_either_side():
+def test_the_camera_rises_to_see_a_dish_wider_than_its_view_along_either_side():
     # The image is 640 x 480 pixels, its 45 degree field of view along the 480: at 0.5 m above the dish
     # it sees 0.21 m either side along y and 0.28 m along x. The check once read both against x.
-    assert len(capture(square_dish(half_x=0.25, half_y=0.1), 1024)) == 1024
-    with pytest.raises(InputError, match="camera"):
-        capture(square_dish(half_x=0.1, half_y=0.25), 1024)
+    wide = capture(square_dish(half_x=0.25, half_y=0.1), 1024)
+    assert wide.camera_position[2] == pytest.approx(0.5 + 0.045)  # fits: as asked (the dish is 4.5 cm tall)
+    for half_x, half_y in ((0.1, 0.25), (0.45, 0.3)):  # too long along y; a 90 x 60 cm sink-sized tray
+        dish = square_dish(half_x=half_x, half_y=half_y)
+        cloud = capture(dish, 1024)
+        above = cloud.camera_position[2] - dish.mesh.bounds[1, 2]
+        assert above > 0.5 and max(half_x / np.tan(np.radians(22.5)) / 1.33, half_y / np.tan(np.radians(22.5))) < above
+        # Seen whole: the cloud reaches the rim on all four sides.
+        lo, hi = dish.mesh.bounds
+        assert np.allclose(cloud.points[:, :2].min(axis=0), lo[:2], atol=0.01)
+        assert np.allclose(cloud.points[:, :2].max(axis=0), hi[:2], atol=0.01)
 
 
 def test_plan_gives_a_large_dish_more_points_and_flags_a_cloud_too_sparse(tmp_path, capsys, bundled):

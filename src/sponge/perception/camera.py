@@ -22,7 +22,8 @@ class CameraSpec:
     """Pinhole depth camera looking straight down (-Z) at the dish.
 
     Attributes:
-        height: Height of the camera above the dish's highest point (m).
+        height: Height of the camera above the dish's highest point (m); ``look`` raises it for a
+            dish that would not fit the view from there.
         fov_deg: Vertical field of view (degrees).
         width, height_px: Resolution in pixels.
         normal_radius: Neighbourhood radius for normal estimation (m).
@@ -113,7 +114,7 @@ def sees_enough(view: View, n_points: int) -> View:
     if len(view) < n_points:
         raise InputError(
             f"the camera sees only {len(view)} points of the dish, fewer than the {n_points} asked for; "
-            "lower --points or the camera height"
+            f"lower --points to {len(view)} or fewer"
         )
     return view
 
@@ -124,14 +125,13 @@ def look(dish: Dish, camera: CameraSpec = CameraSpec()) -> View:
 
     mesh = dish.mesh
     lo, hi = mesh.bounds
-    eye = np.array([(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, hi[2] + camera.height])
     half_fov = np.radians(camera.fov_deg) / 2
-    # Half extents over the height, along x (the image's width) and y (its height, the field of view's side).
-    needed = np.max(np.abs(np.array([lo[:2], hi[:2]]) - eye[:2]), axis=0) / (eye[2] - hi[2])
-    if needed[0] > np.tan(half_fov) * camera.width / camera.height_px or needed[1] > np.tan(half_fov):
-        raise InputError(
-            f"the dish does not fit the camera's view at height {camera.height} m; raise the camera height"
-        )
+    # The view's half widths per metre of height: along x (the image's width) and y (its height, the
+    # field of view's side). A dish too wide for them at ``camera.height`` is seen from higher up
+    # (2% to spare), as a person steps back: fewer pixels hit it, and the cloud is thinned anyway.
+    spread = np.tan(half_fov) * np.array([camera.width / camera.height_px, 1.0])
+    height = max(camera.height, 1.02 * float(np.max((hi[:2] - lo[:2]) / 2 / spread)))
+    eye = np.array([(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, hi[2] + height])
 
     # One ray per pixel through a pinhole looking down -Z (image x along +X, image y along -Y).
     focal = (camera.height_px / 2) / np.tan(half_fov)
