@@ -163,9 +163,10 @@ def lp_relaxation(matrix: np.ndarray, target: float | None = 1.0, need: float = 
     ``program``: ``cover_program`` of the same arguments, when the caller has it.
     """
     program = program or cover_program(matrix, target, need)
-    # HiGHS's presolve finds little to remove from a set cover and costs more than it saves: without
-    # it the LP takes 0.7-0.9x the time on 2048-point clouds and 0.45x on a 22834-point basin (the
-    # same optimum; where the LP is degenerate, another optimal vertex; BENCHMARKS.md).
+    # HiGHS's presolve finds little to remove from a set cover and costs more than it saves on
+    # 2048-point clouds: without it the LP takes 0.7-0.9x the time there (the same optimum; where the
+    # LP is degenerate, another optimal vertex; NOTES.md). On a 22834-point basin it makes no
+    # difference (20 s with it, 22 s without).
     relaxed = optimize.milp(**{**program, "integrality": np.zeros_like(program["integrality"])},
                             options={"presolve": False})
     m = np.asarray(matrix).shape[0]
