@@ -36,8 +36,8 @@ from sponge.sim.sponge_body import SpongeSpec
 ARCHS = ("local", "paper")
 BACKBONES = ("heightmap", "pointnet")
 # Fewer batches than this run one after the other: the threads side by side cost their start and
-# PyTorch's thread count set twice (which clears oneDNN's cache), 20-50 ms a call, which made the
-# paper planner's 50-map steps 1.4x slower.
+# PyTorch's thread count set in each (which clears oneDNN's cache); with two batches side by side
+# the paper planner's steps of about 50 maps made its plan of the built-in bowl 12 -> 17 s.
 SIDE_BY_SIDE_BATCHES = 4
 
 
@@ -245,6 +245,8 @@ class LearnedContact(ContactModel):
             return out
 
         def work(chunk):
+            # Per batch, not once per worker (a pool initializer): 1.09x faster, median of seven alternating
+            # runs, six of them faster (why was not found).
             torch.set_num_threads(1)
             self._predict_chunk(cloud, indices, yaws, chunk, out)
 
