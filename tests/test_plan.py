@@ -15,8 +15,8 @@ from sponge.model.rigid import RigidFootprint
 from sponge.perception.camera import capture
 from sponge.perception.cloud_io import cloud_from_points, view_from_points
 from sponge.plan.candidates import candidates_at, fits
-from sponge.plan.cover import (check_reachable, covered_by, greedy_cover, ilp_cover, lp_relaxation,
-                               needed_points, random_covers, rounded_cover)
+from sponge.plan.cover import (check_reachable, cover_program, covered_by, greedy_cover, ilp_cover,
+                               lp_relaxation, needed_points, random_covers, rounded_cover)
 from sponge.plan.plan_file import cloud_from_record, plan_record, read_plan, write_json
 from sponge.plan.planner import PlanSettings, plan_coverage
 from sponge.plan.shorten import shorten_tour
@@ -76,6 +76,45 @@ def test_rounding_the_lp_solution_finds_what_greedy_misses_and_keeps_no_redundan
         for k in range(len(rows)):  # no press can go
             assert covered_by(matrix, np.delete(rows, k), need).sum() < needed
         assert len(ilp_cover(matrix, target, 0.0, need).rows) <= min(len(rows), len(greedy_cover(matrix, target, need).rows))
+
+
+def _sparse_strengths(rng, shape, density):
+    hits = rng.random(shape) < density
+    return np.where(hits, rng.uniform(0.05, 3.0, shape), 0.0)
+
+
+def test_greedy_takes_the_largest_gain_recomputed_from_scratch_at_every_step():
+    # The greedy cover updates its gains only where a press changed the points' deficits; recomputed
+    # over the whole matrix each step they pick the same rows (ties: the first row), 0/1 or strengths.
+    rng = np.random.default_rng(5)
+    bools = (rng.random((80, 300)) < 0.06).astype(float)
+    bools[np.arange(4), :] = bools[4]  # rows that tie exactly
+    strengths = _sparse_strengths(rng, (80, 300), 0.06)
+    for matrix, need, target in [(bools, 1.0, 0.9), (strengths, 2.0, 0.8), (strengths, 0.5, 0.95)]:
+        needed = check_reachable(matrix, target, need)
+        rows, have = [], np.zeros(matrix.shape[1])
+        while (have >= need - 1e-9).sum() < needed:
+            gains = np.minimum(matrix, np.maximum(need - have, 0.0)).sum(axis=1)
+            gains[rows] = -1.0
+            rows.append(int(np.flatnonzero(gains >= gains.max() - 1e-9)[0]))
+            have += matrix[rows[-1]]
+        assert greedy_cover(matrix, target, need).rows.tolist() == rows
+
+
+def test_points_covered_by_the_same_candidates_share_one_constraint_in_the_order_of_their_columns():
+    rng = np.random.default_rng(6)
+    matrix = _sparse_strengths(rng, (30, 120), 0.15)
+    matrix[:, 60:] = matrix[:, rng.integers(0, 60, 60)]  # half the points repeat another's column
+    matrix[:5, 100:110] = 0.0  # and some differ from theirs only in the first rows
+    matrix[:, 110:] = 0.0  # and ten points no candidate reaches
+    program = cover_program(matrix, 0.8)
+    links, total = program["constraints"]
+    in_reach = matrix[:, covered_by(matrix, np.arange(30))]
+    patterns, counts = np.unique(in_reach.T, axis=0, return_counts=True)  # lexicographic
+    assert 60 <= len(patterns) < 110
+    assert np.array_equal(links.A.toarray()[:, :30], patterns)
+    assert np.array_equal(total.A.toarray()[0, 30:], counts)
+    assert np.array_equal(links.A.toarray()[:, 30:], -np.eye(len(patterns)))
 
 
 def test_partial_target_and_unreachable_target():

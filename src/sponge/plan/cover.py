@@ -60,6 +60,12 @@ def covered_by(matrix: np.ndarray, rows, need: float = 1.0) -> np.ndarray:
     return reaches(np.asarray(matrix, dtype=float)[np.asarray(rows, dtype=int)].sum(axis=0), need)
 
 
+def reachable(matrix: np.ndarray, need: float = 1.0) -> np.ndarray:
+    """(N,) bool points all rows of a coverage matrix cover together: ``covered_by`` every row, to
+    the bit, without copying the matrix (1 GB for a sink-sized basin's)."""
+    return reaches(np.asarray(matrix).sum(axis=0, dtype=float), need)
+
+
 OUT_OF_REACH = ("stop", "max", "scale")
 
 
@@ -74,17 +80,17 @@ def check_reachable(matrix: np.ndarray, target: float | None, need: float = 1.0,
     if out_of_reach not in OUT_OF_REACH:
         raise InputError(f"unknown --out-of-reach {out_of_reach!r}; use one of {', '.join(OUT_OF_REACH)}")
     n_points = matrix.shape[1]
-    reachable = int(covered_by(matrix, np.arange(len(matrix)), need).sum())
-    needed = reachable if target is None else needed_points(target, n_points)
-    if reachable < needed and out_of_reach == "max":
-        return reachable
-    if reachable < needed and out_of_reach == "scale":
-        return math.ceil(target * reachable - 1e-9)
-    if reachable < needed:
+    in_reach = int(reachable(matrix, need).sum())
+    needed = in_reach if target is None else needed_points(target, n_points)
+    if in_reach < needed and out_of_reach == "max":
+        return in_reach
+    if in_reach < needed and out_of_reach == "scale":
+        return math.ceil(target * in_reach - 1e-9)
+    if in_reach < needed:
         raise InputError(
             f"no set of candidate presses reaches coverage {target:g}: the best reachable is "
-            f"{reachable / n_points:.4f} ({n_points - reachable} points no candidates cover); "
-            f"use --target {math.floor(reachable / n_points * 1000) / 1000:g}, --target max (every reachable "
+            f"{in_reach / n_points:.4f} ({n_points - in_reach} points no candidates cover); "
+            f"use --target {math.floor(in_reach / n_points * 1000) / 1000:g}, --target max (every reachable "
             f"point), --out-of-reach scale ({target:g} of the reachable points) or more candidates (--centres)")
     return needed
 
@@ -197,37 +203,104 @@ def rounded_cover(matrix: np.ndarray, relaxation: Relaxation, target: float | No
     def order(rows):  # lowest LP value first
         return np.argsort(x[rows], kind="stable")
 
+    columns = _Columns(strength)
     covers = []
     for level in ROUNDING_LEVELS:
-        rows = _completed(strength, list(np.flatnonzero(x >= level)), needed, need)
+        rows = _completed(strength, list(np.flatnonzero(x >= level)), needed, need, columns=columns)
         covers.append(_without_redundant(strength, rows, needed, need, order(rows)))
     # And one greedy that weighs each row's gain by its LP value (28 presses on the YCB bowl, where
     # the levels give 29).
-    rows = _completed(strength, list(np.flatnonzero(x >= 0.999)), needed, need, weight=x + 1e-3)
+    rows = _completed(strength, list(np.flatnonzero(x >= 0.999)), needed, need, weight=x + 1e-3, columns=columns)
     covers.append(_without_redundant(strength, rows, needed, need, order(rows)))
     rows = fewest(covers)
     return Cover(rows, covered_by(strength, rows, need), relaxation.bound, len(rows) <= relaxation.bound,
                  time.perf_counter() - began)
 
 
-def _completed(strength: np.ndarray, rows: list[int], needed: int, need: float, weight=None) -> list[int]:
+def _completed(strength: np.ndarray, rows: list[int], needed: int, need: float, weight=None,
+               columns: "_Columns | None" = None) -> list[int]:
     """``rows``, then the largest marginal coverage (times ``weight``, per row) first until ``needed``
-    points are covered."""
+    points are covered. ``columns``: ``_Columns(strength)``, when the caller has it."""
+    columns = _Columns(strength) if columns is None else columns
     have = strength[rows].sum(axis=0)
     deficit = np.maximum(need - have, 0.0)
-    gains = np.minimum(strength, deficit).sum(axis=1)
+    gains = columns.row_sums(np.minimum(columns.values, deficit[columns.column]))
     while reaches(have, need).sum() < needed:
         gains[rows] = -1.0  # a press repeated adds nothing real
-        row = int(np.argmax(gains if weight is None else gains * weight))
+        row = _first_best(gains if weight is None else gains * weight)
         rows.append(row)
         have += strength[row]
-        # Only the columns the new row touches change their deficit: update the gains there.
+        # Only the columns the new row touches, and of those the ones still short of their need, change
+        # their deficit: update the gains of the rows that touch them there, and only there.
         touched = np.flatnonzero(strength[row] > 0)
+        touched = touched[deficit[touched] > 0]
         after = np.maximum(need - have[touched], 0.0)
-        block = strength[:, touched]
-        gains -= (np.minimum(block, deficit[touched]) - np.minimum(block, after)).sum(axis=1)
+        entries, lengths = columns.entries(touched)
+        values = columns.values[entries]
+        lost = np.minimum(values, np.repeat(deficit[touched], lengths)) - np.minimum(values, np.repeat(after, lengths))
+        gains -= columns.row_sums(lost, entries)
         deficit[touched] = after
     return rows
+
+
+def _first_best(scores: np.ndarray) -> int:
+    """The first row of the highest score, rows within rounding of it counted as tied.
+
+    Rows often tie exactly (the yaws of one centre over the same dirty points), and the gains are
+    sums updated step by step: without a tolerance, which of the tied rows wins would be decided by
+    the last bits of those sums, and so by the order they were added in.
+    """
+    top = scores.max()
+    return int(np.argmax(scores >= top - 1e-9 * max(1.0, abs(top))))
+
+
+class _Columns:
+    """The nonzero strengths of a coverage matrix column by column (compressed sparse columns).
+
+    Few candidates touch a point (a sink-sized basin's matrix is 0.8% nonzero), so a greedy step
+    that changes a few hundred points' deficits updates the gains of the rows that touch them, not
+    every row's: on that basin's 5331 x 22834 matrix the ten LP roundings take 1.6 s instead of 38,
+    and the LP's distinct columns 1.2 s instead of 15 (``np.unique`` sorts the dense columns).
+    """
+
+    def __init__(self, strength: np.ndarray):
+        matrix = sparse.csc_matrix(strength)
+        matrix.sort_indices()
+        self.shape = matrix.shape
+        self.starts = matrix.indptr
+        self.row = matrix.indices  # per entry: its row
+        self.values = matrix.data
+        self.column = np.repeat(np.arange(self.shape[1]), np.diff(self.starts))  # per entry: its column
+
+    def entries(self, columns: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Positions of the entries of ``columns`` (column by column), and how many each column has."""
+        begin = self.starts[columns]
+        lengths = self.starts[columns + 1] - begin
+        offsets = np.repeat(begin - (np.cumsum(lengths) - lengths), lengths)
+        return offsets + np.arange(lengths.sum()), lengths
+
+    def row_sums(self, per_entry: np.ndarray, entries: np.ndarray | None = None) -> np.ndarray:
+        """(M,) sums over rows of ``per_entry`` (one value per entry, or per entry of ``entries``)."""
+        rows = self.row if entries is None else self.row[entries]
+        return np.bincount(rows, weights=per_entry, minlength=self.shape[0])
+
+    def distinct(self, columns: np.ndarray) -> tuple[sparse.csr_matrix, np.ndarray]:
+        """The distinct ones of ``columns`` as the rows of a sparse matrix, and how many of each.
+
+        In the order ``np.unique(dense[:, columns].T, axis=0)`` gives them, to keep the LP as it was
+        built from the dense matrix: dense columns compare at the first row where they differ, so
+        with rows as (-row, value) pairs a column whose pairs run out first is the smaller.
+        """
+        keys = [tuple(zip((-self.row[a:b]).tolist(), self.values[a:b].tolist()))
+                for a, b in zip(self.starts[columns], self.starts[columns + 1])]
+        order = np.array(sorted(range(len(columns)), key=keys.__getitem__), dtype=int)
+        firsts = np.flatnonzero([i == 0 or keys[order[i]] != keys[order[i - 1]] for i in range(len(order))])
+        weights = np.diff(np.r_[firsts, len(order)])
+        chosen = columns[order[firsts]]
+        entries, lengths = self.entries(chosen)
+        rows = sparse.csr_matrix((self.values[entries], self.row[entries], np.r_[0, np.cumsum(lengths)]),
+                                 shape=(len(chosen), self.shape[0]))
+        return rows, weights
 
 
 def _without_redundant(strength: np.ndarray, rows, needed: int, need: float, order) -> np.ndarray:
@@ -251,13 +324,12 @@ def cover_program(matrix: np.ndarray, target: float | None = 1.0, need: float = 
 def _program(strength: np.ndarray, needed: int, need: float) -> dict:
     """``scipy.optimize.milp`` arguments of the set cover of ``needed`` points (see ``ilp_cover``)."""
     m = strength.shape[0]
-    reachable = strength[:, covered_by(strength, np.arange(m), need)]
+    in_reach = np.flatnonzero(reachable(strength, need))
     # Points covered by exactly the same candidates share one constraint (their y is weighted by
     # their number). Few merge on a camera cloud, but it costs nothing.
-    patterns, weights = np.unique(reachable.T, axis=0, return_counts=True)
-    a = sparse.csr_matrix(patterns)  # patterns x candidates
-    k = len(patterns)
-    if needed >= reachable.shape[1]:  # every reachable point: no y variables
+    a, weights = _Columns(strength).distinct(in_reach)  # patterns x candidates
+    k = a.shape[0]
+    if needed >= len(in_reach):  # every reachable point: no y variables
         return dict(c=np.ones(m), constraints=[optimize.LinearConstraint(a, lb=need, ub=np.inf)],
                     integrality=np.ones(m), bounds=optimize.Bounds(0, 1))
     link = sparse.hstack([a, -need * sparse.identity(k)])

@@ -13,8 +13,8 @@ from sponge.model.base import ContactModel
 from sponge.perception.camera import PointCloud
 from sponge.plan.candidates import DEFAULT_YAWS_DEG, Candidates, candidates_at, fits, make_candidates, spread_out
 from sponge.plan.cover import (OUT_OF_REACH, Cover, check_reachable, cover_program, covered_by, fewest,
-                               greedy_cover, ilp_cover, lp_relaxation, needed_points, random_covers, reaches,
-                               rounded_cover)
+                               greedy_cover, ilp_cover, lp_relaxation, needed_points, random_covers, reachable,
+                               reaches, rounded_cover)
 from sponge.plan.shorten import shorten_tour
 from sponge.plan.strokes import StrokePredictor, prune_with_strokes
 from sponge.plan.tour import order_twins, path_length, shortest_tour, two_opt
@@ -194,7 +194,8 @@ def plan_coverage(cloud: PointCloud, model: ContactModel, settings: PlanSettings
         matrix = strengths(probs)
         # Clean points need nothing more: their columns are covered whatever the presses.
         matrix[:, clean] = need
-        unreachable = np.flatnonzero(~covered_by(matrix, np.arange(len(matrix)), need))
+        matrix = matrix.astype(float, copy=False)  # what the cover works in: converted once, not per step
+        unreachable = np.flatnonzero(~reachable(matrix, need))
         needed = check_reachable(matrix, settings.target, need, settings.out_of_reach)
         target_used = settings.target
         if settings.target is not None and needed < needed_points(settings.target, len(cloud)):  # out of reach
@@ -267,7 +268,7 @@ def _timed(function, *args):
 
 def _fill_gaps(cloud, probabilities, candidates: Candidates, probs, strengths, need, settings, sponge, spec, clean):
     """Add candidates centred on the dirty points the candidates cannot cover (once), so few stay unreachable."""
-    gaps = np.flatnonzero(~covered_by(strengths(probs), np.arange(len(probs)), need) & ~clean)
+    gaps = np.flatnonzero(~reachable(strengths(probs), need) & ~clean)
     if len(gaps) == 0:
         return candidates, probs
     # One new centre per cluster of gaps: the first gap point left, then those over 1 cm from it, ...
