@@ -13,7 +13,8 @@ from sponge.data.generate import GenerateConfig, generate
 from sponge.data.jobs import TRAIN, parse_dish_spec
 from sponge.model.base import contact_metrics
 from sponge.model.evaluate import evaluate, yaw_after_transform
-from sponge.model.heightmap import _conv, bilinear_upsample, canonical_mirror, conv_of_concatenated, patch_batch
+from sponge.model.heightmap import (_conv, bilinear_upsample, canonical_mirror, conv_of_concatenated, patch_batch,
+                                    patch_tree)
 from sponge.model.nets import LearnedContact, NetConfig, build_net, load_model
 from sponge.model.rigid import RigidFootprint
 from sponge.model.train import cloud_spacing, contact_kept_subsample, mirrored, train
@@ -158,6 +159,28 @@ def test_local_model_is_pose_invariant_and_paper_model_is_not(bowl, bowl_cloud, 
     paper = _random_model("paper")
     paper_change = np.abs(paper.predict(bowl_cloud, indices, yaws) - paper.predict(moved, indices, moved_yaws)).max()
     assert paper_change > 10 * local_change + 1e-5
+
+
+def test_a_wide_cloud_s_patches_come_from_a_tree_and_are_the_same_to_the_bit(bowl_cloud, monkeypatch):
+    # An 80 x 60 cm wavy sheet at 1 cm with tilted normals: wide enough for the tree.
+    rng = np.random.default_rng(8)
+    x, y = np.meshgrid(np.arange(-0.4, 0.4, 0.01), np.arange(-0.3, 0.3, 0.01))
+    points = np.column_stack([x.ravel(), y.ravel(), 0.03 * np.sin(8 * x.ravel()) * np.cos(5 * y.ravel())])
+    normals = np.array([random_upward_normal(rng) for _ in points])
+    cloud = PointCloud(points, normals, np.array([0.0, 0.0, 1.0]), 1e-4)
+    model = _random_model("local")
+    half_width = model.net.half_width
+    tree = patch_tree(cloud.points, half_width)
+    assert tree is not None and patch_tree(bowl_cloud.points, half_width) is None
+    indices = np.r_[rng.integers(0, len(points), 60), 0, len(points) - 1]  # corners too
+    yaws = rng.uniform(-1.5, 1.5, len(indices))
+    every, near = (patch_batch(points, normals, indices, yaws, half_width, tree=t) for t in (None, tree))
+    assert np.array_equal(every[0], near[0]) and np.array_equal(every[1], near[1])
+    assert all(np.array_equal(a, b) for a, b in zip(every[2], near[2]))
+    assert 50 < min(len(c) for c in near[2]) and max(len(c) for c in near[2]) < len(points) / 5
+    maps = model.predict(cloud, indices, yaws)
+    monkeypatch.setattr("sponge.model.nets.patch_tree", lambda *args: None)
+    assert np.array_equal(model.predict(cloud, indices, yaws), maps)
 
 
 def test_canonical_height_map_sees_every_mirror_image_of_a_patch_alike(bowl_cloud):

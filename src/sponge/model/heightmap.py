@@ -29,6 +29,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 import torch.nn.functional as F
+from scipy.spatial import cKDTree
 from torch import nn
 
 from sponge.sim.frames import in_frames, tool_rotations
@@ -58,32 +59,86 @@ def local_patch(points, normals, index: int, yaw: float, half_width: float, reac
     return feats[0, : len(crops[0])], crops[0]
 
 
-def patch_batch(cloud_points, cloud_normals, indices, yaws, half_width: float, reach=REACH):
-    """``local_patch`` for a batch of contacts, padded: (B, P, 7) features, (B, P) mask, crops."""
+def patch_batch(cloud_points, cloud_normals, indices, yaws, half_width: float, reach=REACH, tree=None):
+    """``local_patch`` for a batch of contacts, padded: (B, P, 7) features, (B, P) mask, crops.
+
+    ``tree``: ``patch_tree(cloud_points, half_width)``, for a cloud much wider than a patch: only the
+    points of a ball around each contact point that holds its patch are taken to its tool frame (the
+    same features, to the bit).
+    """
     indices = np.asarray(indices, dtype=int)
     rotations = tool_rotations(cloud_normals[indices], yaws).astype(np.float32)
     points, normals = cloud_points.astype(np.float32), cloud_normals.astype(np.float32)
-    # (N, B, 3) points in every patch's tool frame, each less its patch's contact point (batched
-    # 3 x 3 products and reductions over an axis of 3 are several times slower in numpy).
-    local = in_frames(points, rotations)
-    local -= local[indices, np.arange(len(indices))][None]
-    inside = (np.abs(local[..., 0]) < half_width) & (np.abs(local[..., 1]) < half_width) & (np.abs(local[..., 2]) < half_width)
-    rows, cols = np.nonzero(inside.T)  # row-major: each patch in cloud order
+    if tree is None:
+        rows, cols, xyz = _inside_every_patch(points, indices, rotations, half_width)
+    else:
+        rows, cols, xyz = _inside_near_patches(points, indices, rotations, half_width, tree)
     counts = np.bincount(rows, minlength=len(rotations))
     slots = np.arange(len(rows)) - np.repeat(np.cumsum(counts) - counts, counts)
     feats = np.zeros((len(rotations), max(1, counts.max(initial=0)), 7), np.float32)
-    # Gather and scatter through flat indices: numpy indexes by one array many times faster than by two.
-    source = cols * len(indices) + rows
-    xyz = local.reshape(-1, 3)[source]
     kept = np.empty((len(rows), 7), np.float32)
     kept[:, :3] = xyz
-    kept[:, 3:6] = in_frames(normals, rotations).reshape(-1, 3)[source]
+    kept[:, 3:6] = in_frame_of_each(normals[cols], rotations[rows])
     kept[:, 6] = (np.abs(xyz[:, 0]) < reach[0]) & (np.abs(xyz[:, 1]) < reach[1]) & (xyz[:, 2] > reach[2])
+    # Scatter through flat indices: numpy indexes by one array many times faster than by two.
     target = rows * feats.shape[1] + slots
     feats.reshape(-1, 7)[target] = kept
     mask = np.zeros(feats.shape[:2], bool)
     mask.reshape(-1)[target] = True
     return feats, mask, np.split(cols, np.cumsum(counts)[:-1])
+
+
+def patch_tree(points: np.ndarray, half_width: float) -> cKDTree | None:
+    """A KD-tree of a cloud much wider than a patch, for ``patch_batch`` (None: not worth it).
+
+    Taking every point to every patch's frame costs the whole cloud per patch; the tree costs the
+    points of a ball around each contact point (of radius sqrt(3) ``half_width``: the patch's cube
+    fits in it) and the lookups. On the 2048-point built-in bowl the ball holds most of the cloud and
+    the tree is 1.9x slower; on 38-42 cm dishes (3500-4500 points) the two are even; on a 90 x 60 cm
+    basin (22834 points) the tree is 3.2x faster. So: where the cloud's footprint (its two longest
+    sides) is over four times the ball's disc.
+    """
+    sides = np.sort(np.ptp(points, axis=0))
+    return cKDTree(points) if sides[1] * sides[2] > 4 * np.pi * 3 * half_width ** 2 else None
+
+
+def in_frame_of_each(vectors: np.ndarray, rotations: np.ndarray) -> np.ndarray:
+    """(P, 3) each vector in its own frame, ``vectors[p] @ rotations[p]``, as ``in_frames`` does it
+    (the same products, added in the same order: the same numbers)."""
+    out = vectors[:, 0:1] * rotations[:, 0]
+    out += vectors[:, 1:2] * rotations[:, 1]
+    out += vectors[:, 2:3] * rotations[:, 2]
+    return out
+
+
+def _inside(xyz: np.ndarray, half_width: float) -> np.ndarray:
+    return (np.abs(xyz[..., 0]) < half_width) & (np.abs(xyz[..., 1]) < half_width) & (np.abs(xyz[..., 2]) < half_width)
+
+
+def _inside_every_patch(points, indices, rotations, half_width):
+    """(patch, point) pairs of the points inside each patch, patch by patch in cloud order, and their
+    tool-frame xyz: every point taken to every patch's frame."""
+    # (N, B, 3) points in every patch's tool frame, each less its patch's contact point (batched
+    # 3 x 3 products and reductions over an axis of 3 are several times slower in numpy).
+    local = in_frames(points, rotations)
+    local -= local[indices, np.arange(len(indices))][None]
+    rows, cols = np.nonzero(_inside(local, half_width).T)  # row-major: each patch in cloud order
+    # Gather through flat indices: numpy indexes by one array many times faster than by two.
+    return rows, cols, local.reshape(-1, 3)[cols * len(indices) + rows]
+
+
+def _inside_near_patches(points, indices, rotations, half_width, tree):
+    """``_inside_every_patch`` from the points of the ball around each contact point that holds its patch."""
+    # The patch is a cube of half side ``half_width`` about the contact point: its corners are sqrt(3)
+    # half sides away (a little more, so that rounding keeps every point the cube holds).
+    near = tree.query_ball_point(tree.data[indices], half_width * np.sqrt(3) * (1 + 1e-6) + 1e-9,
+                                 return_sorted=True)
+    rows = np.repeat(np.arange(len(indices)), [len(n) for n in near])
+    cols = np.concatenate([np.asarray(n, dtype=int) for n in near])
+    xyz = in_frame_of_each(points[cols], rotations[rows])
+    xyz -= in_frame_of_each(points[indices], rotations)[rows]
+    inside = _inside(xyz, half_width)
+    return rows[inside], cols[inside], xyz[inside]
 
 
 def canonical_mirror(features: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:

@@ -28,7 +28,7 @@ from torch import nn
 
 from sponge.exceptions import InputError
 from sponge.model.base import ContactModel
-from sponge.model.heightmap import REACH, SYMMETRIES, HeightmapNet, fuse_batch_norms, patch_batch
+from sponge.model.heightmap import REACH, SYMMETRIES, HeightmapNet, fuse_batch_norms, patch_batch, patch_tree
 from sponge.perception.camera import PointCloud
 from sponge.sim.frames import tool_rotation
 from sponge.sim.sponge_body import SpongeSpec
@@ -238,17 +238,18 @@ class LearnedContact(ContactModel):
         batch = batch or self.config.predict_batch
         out = np.zeros((len(indices), len(cloud)), dtype=np.float32)
         chunks = [range(start, min(start + batch, len(indices))) for start in range(0, len(indices), batch)]
+        tree = patch_tree(cloud.points, self.net.half_width) if self.config.heightmap and len(indices) else None
         threads = torch.get_num_threads()
         if threads < 2 or len(chunks) < SIDE_BY_SIDE_BATCHES:
             for chunk in chunks:
-                self._predict_chunk(cloud, indices, yaws, chunk, out)
+                self._predict_chunk(cloud, indices, yaws, chunk, out, tree)
             return out
 
         def work(chunk):
             # Per batch, not once per worker (a pool initializer): 1.09x faster, median of seven alternating
             # runs, six of them faster (why was not found).
             torch.set_num_threads(1)
-            self._predict_chunk(cloud, indices, yaws, chunk, out)
+            self._predict_chunk(cloud, indices, yaws, chunk, out, tree)
 
         try:
             with ThreadPoolExecutor(min(threads, len(chunks))) as pool:
@@ -258,11 +259,11 @@ class LearnedContact(ContactModel):
         return out
 
     @torch.no_grad()  # grad mode is per thread: here, in the thread that runs the batch
-    def _predict_chunk(self, cloud: PointCloud, indices, yaws, chunk: range, out: np.ndarray) -> None:
-        """The maps of ``chunk`` (positions in ``indices``) into their rows of ``out``."""
+    def _predict_chunk(self, cloud: PointCloud, indices, yaws, chunk: range, out: np.ndarray, tree=None) -> None:
+        """The maps of ``chunk`` (positions in ``indices``) into their rows of ``out`` (``tree``: ``patch_tree``)."""
         if self.config.heightmap:
             feats, mask, crops = patch_batch(cloud.points, cloud.normals, indices[chunk], yaws[chunk],
-                                             self.net.half_width, self.config.reach)
+                                             self.net.half_width, self.config.reach, tree)
             probs = self._probabilities(feats, mask)
             for row, (k, crop) in enumerate(zip(chunk, crops)):
                 out[k, crop] = probs[row, : len(crop)]
