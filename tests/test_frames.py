@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 from conftest import random_upward_normal
 
-from sponge.sim.frames import in_frames, tool_rotation, tool_rotations
+from sponge.sim.frames import in_frame_of_each, in_frames, tool_rotation, tool_rotations
 
 
 def test_tool_rotation_is_a_frame_on_the_normal():
@@ -43,3 +43,5 @@ def test_in_frames_is_each_frame_product():
     framed = in_frames(vectors, rotations)
     assert framed.shape == (40, 7, 3)
     assert np.allclose(framed, np.stack([vectors @ r for r in rotations], axis=1), atol=1e-12)
+    pairs = rng.integers(0, 40, 30), rng.integers(0, 7, 30)  # (vector, frame) pairs: the same numbers, to the bit
+    assert np.array_equal(in_frame_of_each(vectors[pairs[0]], rotations[pairs[1]]), framed[pairs])

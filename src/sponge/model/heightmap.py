@@ -32,7 +32,7 @@ import torch.nn.functional as F
 from scipy.spatial import cKDTree
 from torch import nn
 
-from sponge.sim.frames import in_frames, tool_rotations
+from sponge.sim.frames import in_frame_of_each, in_frames, tool_rotations
 
 HEIGHT_SCALE = 0.04  # m: heights are divided by this before they enter the network
 GRID_CHANNELS = 8  # occupied, count / 4, top, lowest and mean height, mean normal (x, y, z)
@@ -100,15 +100,6 @@ def patch_tree(points: np.ndarray, half_width: float) -> cKDTree | None:
     """
     sides = np.sort(np.ptp(points, axis=0))
     return cKDTree(points) if sides[1] * sides[2] > 4 * np.pi * 3 * half_width ** 2 else None
-
-
-def in_frame_of_each(vectors: np.ndarray, rotations: np.ndarray) -> np.ndarray:
-    """(P, 3) each vector in its own frame, ``vectors[p] @ rotations[p]``, as ``in_frames`` does it
-    (the same products, added in the same order: the same numbers)."""
-    out = vectors[:, 0:1] * rotations[:, 0]
-    out += vectors[:, 1:2] * rotations[:, 1]
-    out += vectors[:, 2:3] * rotations[:, 2]
-    return out
 
 
 def _inside(xyz: np.ndarray, half_width: float) -> np.ndarray:

@@ -66,3 +66,12 @@ def in_frames(vectors: np.ndarray, rotations: np.ndarray) -> np.ndarray:
     out += vectors[:, None, 1:2] * rotations[None, :, 1]
     out += vectors[:, None, 2:3] * rotations[None, :, 2]
     return out
+
+
+def in_frame_of_each(vectors: np.ndarray, rotations: np.ndarray) -> np.ndarray:
+    """(P, 3) each vector in its own frame, ``vectors[p] @ rotations[p]``, as ``in_frames`` does it
+    (the same products, added in the same order: the same numbers)."""
+    out = vectors[:, 0:1] * rotations[:, 0]
+    out += vectors[:, 1:2] * rotations[:, 1]
+    out += vectors[:, 2:3] * rotations[:, 2]
+    return out
