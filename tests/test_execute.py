@@ -264,3 +264,22 @@ def test_a_press_with_no_room_from_above_is_reached_from_the_next_one_when_slidi
     assert slid.indices.tolist() == [floor[0], wall, floor[1]] and slid.deferred.tolist() == [False, True, False]
     assert slid.converged[0] and slid.summary()["deferred_presses"] == 1
     assert slid.slide_failures[1] != "" or slid.converged[1]  # a slide took it there (or tried)
+
+
+def test_a_reseated_waypoint_is_a_fresh_press_and_the_slid_in_sponge_counts_as_swept():
+    # A slid-in sponge can be sheared and touch less than a fresh press; reseating lifts it and
+    # presses afresh, so every waypoint's press is the one a static execution makes, to the bit.
+    dish = make_dish("plate")
+    cloud = capture(dish, 1024)
+    a, b = cloud.nearest([-0.05, 0.0, 0.0]), cloud.nearest([0.05, 0.0, 0.0])
+    yaws = [np.pi / 2, np.pi / 2]
+    pressed = execute(dish, cloud, [a, b], yaws)
+    slid = execute(dish, cloud, [a, b], yaws, slide=True)
+    reseated = execute(dish, cloud, [a, b], yaws, reseat=True)
+    assert pressed.converged.all() and slid.converged.all() and reseated.converged.all()
+    assert slid.slide_failures[1] == "" and reseated.slide_failures[1] == ""
+    assert np.array_equal(reseated.contact, pressed.contact)
+    # The first slide starts from the same fresh press in both runs: its sweep and its arrival count as swept.
+    assert np.array_equal(reseated.swept[1], slid.swept[1] | slid.contact[1])
+    assert np.all(reseated.covered >= slid.covered) and np.all(reseated.covered >= pressed.covered)
+    assert reseated.path_length == pytest.approx(slid.path_length)

@@ -417,10 +417,11 @@ def cmd_execute(args) -> int:
         from sponge.sim.sponge_body import SpongeSpec
 
         model = resolve_model(record["model"]["path"], SpongeSpec.from_dict(record["sponge"]))
-        wiped = wipe_record(record, model, args.passes, slide=slide, retries=args.retries, repair=args.repair)
+        wiped = wipe_record(record, model, args.passes, slide=slide, retries=args.retries, repair=args.repair,
+                            reseat=args.reseat)
         result, summary = wiped.execution, wiped.summary()
     else:
-        result = execute_record(record, slide=slide, retries=args.retries)
+        result = execute_record(record, slide=slide, retries=args.retries, reseat=args.reseat)
         summary = result.summary()
     summary["predicted_coverage"] = record["summary"]["predicted_coverage"]
     if args.png:
@@ -482,7 +483,7 @@ def cmd_benchmark(args) -> int:
                              centres=args.centres, seed=args.seed, paper_model=args.paper_model,
                              local_model=args.local_model, confidence=args.confidence, slide=args.slide, strokes=args.strokes,
                              out_of_reach=args.out_of_reach, retries=args.retries, passes=args.passes,
-                             repair=args.repair, yaws_deg=_yaws(args.yaws))
+                             repair=args.repair, reseat=args.reseat, yaws_deg=_yaws(args.yaws))
     rows = run_benchmark(spec, args.out, log=(lambda text: None) if args.json else print, workers=args.workers)
     outputs = save_outputs(rows, args.out)
     if args.json:
@@ -653,6 +654,9 @@ def build_parser() -> argparse.ArgumentParser:
     x = sub.add_parser("execute", help="execute a plan in the physics and measure the coverage it gets")
     x.add_argument("--plan", required=True, help="plan.json written by 'sponge plan'")
     x.add_argument("--slide", action="store_true", help="stay pressed and slide between waypoints")
+    x.add_argument("--reseat", action="store_true",
+                   help="slide between waypoints, and at each one lift and press afresh (a slid-in sponge is "
+                        "sheared and touches less than the press the model predicted)")
     x.add_argument("--retries", type=int, default=0, choices=[0, 1, 2],
                    help="press a failed waypoint again turned +45 degrees, then -45 (default 0: no retry)")
     x.add_argument("--passes", type=int, default=1, choices=range(1, 6), metavar="1..5",
@@ -682,6 +686,9 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--confidence", type=float, help="probability at which a point counts as covered (learned models)")
     b.add_argument("--seed", type=int, default=0)
     b.add_argument("--slide", action="store_true", help="execute with the sponge sliding between waypoints")
+    b.add_argument("--reseat", action="store_true",
+                   help="slide between waypoints, and at each one lift and press afresh (a slid-in sponge is "
+                        "sheared and touches less than the press the model predicted)")
     b.add_argument("--strokes", action="store_true", help="plan greedy/ilp for sliding between presses (implies --slide)")
     b.add_argument("--retries", type=int, default=0, choices=[0, 1, 2],
                    help="execution presses a failed waypoint again turned +45, then -45 degrees (default 0)")

@@ -51,6 +51,7 @@ class BenchmarkSpec:
         points: Cloud size.
         paper_model, local_model: Folders of the trained paper and local models ("default": bundled).
         slide: Execute with the sponge sliding between waypoints (``execute(slide=True)``).
+        reseat: Slide, and lift and press afresh at every waypoint slid into (``execute(reseat=True)``).
         strokes: Plan greedy/ilp for sliding (``PlanSettings.strokes``); implies ``slide``.
         retries: Failed presses pressed again turned (``execute(retries=...)``).
         passes: Wipe in up to this many passes, each planned for what the earlier ones really missed
@@ -80,6 +81,7 @@ class BenchmarkSpec:
     retries: int = 0
     passes: int = 1
     repair: bool = False
+    reseat: bool = False
 
     def __post_init__(self):
         for p in self.planners:
@@ -220,7 +222,8 @@ def _run_placement(spec: BenchmarkSpec, dish_name: str, base: Dish, k: int, todo
         wiped = wipe_in_passes(dish, cloud, plan.indices, plan.yaws, replanner(cloud, model, settings, sponge),
                                spec.target, spec.passes, slide=spec.slide or spec.strokes,
                                retries=spec.retries, sponge=sponge,
-                               repair=repairer(cloud, model, settings, sponge) if spec.repair else None)
+                               repair=repairer(cloud, model, settings, sponge) if spec.repair else None,
+                               reseat=spec.reseat)
         run = wiped.execution
         keep(dict(dish=base.name, placement=k, model=model_name, planner=planner, cloud_points=len(cloud),
                   waypoints=len(run.contact),

@@ -109,12 +109,15 @@ RETRY_TURNS_DEG = (45.0, -45.0)
 
 def execute(dish: Dish, cloud: PointCloud, indices, yaws, sponge: SpongeSpec = SpongeSpec(),
             spec: PressSpec = PressSpec(), rule: LabelRule = LabelRule(), sim: SimSpec = SimSpec(),
-            slide: bool = False, speed: float = 0.05, retries: int = 0, repair=None) -> Execution:
+            slide: bool = False, speed: float = 0.05, retries: int = 0, repair=None, reseat: bool = False) -> Execution:
     """Press at every (index, yaw) in order and label each press's contact on ``cloud``.
 
     With ``slide`` the sponge stays pressed between waypoints and slides over the surface at
     ``speed`` m/s (after a failed press it starts the next one afresh); what it touches on the way
-    counts toward coverage. With ``retries`` a press that fails (its force does not settle, it is
+    counts toward coverage. With ``reseat`` (implies ``slide``) the sponge that slid into a waypoint
+    is lifted and pressed there afresh: a slid-in sponge is sheared and touches less than a fresh
+    press (on a plate's floor 40-90% of it), and the fresh press is what the models predict; what the
+    slid-in sponge touched counts with the slide's sweep. With ``retries`` a press that fails (its force does not settle, it is
     blocked, ...: what a robot's force control notices) is lifted and pressed again at the same point
     turned by ``RETRY_TURNS_DEG``, at most ``retries`` times; the first that converges counts.
     When sliding, a press that would start from above (the slide to it lifts, or the press before
@@ -129,6 +132,7 @@ def execute(dish: Dish, cloud: PointCloud, indices, yaws, sponge: SpongeSpec = S
         raise InputError(f"--retries must be 0..{len(RETRY_TURNS_DEG)} (turns of "
                          f"{', '.join(f'{t:+g}' for t in RETRY_TURNS_DEG)} degrees), got {retries}")
     began = time.perf_counter()
+    slide = slide or reseat
     scene = PressScene(dish, sponge, sim)
     queue = [(int(i), float(y), False, False) for i, y in zip(indices, yaws)]  # index, yaw, repaired, deferred
     contact, swept, converged, tries, used_yaws, failures, slide_failures = [], [], [], [], [], [], []
@@ -155,6 +159,9 @@ def execute(dish: Dish, cloud: PointCloud, indices, yaws, sponge: SpongeSpec = S
             result, on_the_way = moved.arrival, moved.swept
             slide_failures.append(moved.failure)
             length += moved.length
+            if reseat and result.converged and not moved.failure:  # a failed slide's arrival is a fresh press already
+                on_the_way = on_the_way | result.contact
+                result = press(scene, cloud, index, yaw, spec, rule)
         else:
             result, on_the_way = press(scene, cloud, index, yaw, spec, rule), np.zeros(len(cloud), dtype=bool)
             slide_failures.append("")
@@ -189,7 +196,7 @@ def execute(dish: Dish, cloud: PointCloud, indices, yaws, sponge: SpongeSpec = S
                      np.array([q[3] for q in queue], dtype=bool))
 
 
-def execute_record(record: dict, slide: bool = False, retries: int = 0) -> Execution:
+def execute_record(record: dict, slide: bool = False, retries: int = 0, reseat: bool = False) -> Execution:
     """Execute a loaded plan file (see ``sponge.plan.plan_file``)."""
     from sponge.plan.plan_file import cloud_from_record, presses_from_record
 
@@ -198,7 +205,7 @@ def execute_record(record: dict, slide: bool = False, retries: int = 0) -> Execu
     indices, yaws = presses_from_record(record)
     press_spec = PressSpec(**record["press"])
     result = execute(dish, cloud, indices, yaws, SpongeSpec.from_dict(record["sponge"]), press_spec, slide=slide,
-                     retries=retries)
+                     retries=retries, reseat=reseat)
     return with_start_lead(result, cloud, indices, record.get("start"))
 
 

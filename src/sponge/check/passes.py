@@ -93,7 +93,7 @@ def replanner(cloud: PointCloud, model: ContactModel, settings: PlanSettings, sp
 
 def wipe_in_passes(dish: Dish, cloud: PointCloud, indices, yaws, replan, target: float | None, passes: int = 2,
                    slide: bool = False, retries: int = 0, sponge: SpongeSpec = SpongeSpec(),
-                   spec: PressSpec = PressSpec(), start=None, repair=None) -> PassesRun:
+                   spec: PressSpec = PressSpec(), start=None, repair=None, reseat: bool = False) -> PassesRun:
     """Execute the presses ``indices, yaws`` (a plan from ``start``), then up to ``passes - 1`` more plans
     (``replan``) for what the physics says they missed.
 
@@ -101,7 +101,7 @@ def wipe_in_passes(dish: Dish, cloud: PointCloud, indices, yaws, replan, target:
     plan is left), from the last press, with the points touched so far counted clean and the presses
     made so far known by what they touched (``replan(start, clean, made)``); it stops early once the
     planner has nothing left in reach to press. ``repair(indices, yaws, made) -> hook`` gives each
-    pass's execution a ``repair`` hook (``check/repair.py``).
+    pass's execution a ``repair`` hook (``check/repair.py``); ``reseat``: as in ``execute``.
     """
     if not 1 <= passes <= MAX_PASSES:
         raise InputError(f"--passes must be 1..{MAX_PASSES} (1: execute the plan as it is), got {passes}")
@@ -121,7 +121,7 @@ def wipe_in_passes(dish: Dish, cloud: PointCloud, indices, yaws, replan, target:
             indices, yaws = plan.indices, plan.yaws
             leads += float(np.linalg.norm(cloud.points[indices[0]] - last))
         hook = None if repair is None else repair(indices, yaws, made)
-        run = execute(dish, cloud, indices, yaws, sponge, spec, slide=slide, retries=retries, repair=hook)
+        run = execute(dish, cloud, indices, yaws, sponge, spec, slide=slide, retries=retries, repair=hook, reseat=reseat)
         runs.append(run)
         pass_of += [k] * len(run.indices)
         clean |= run.covered
@@ -132,7 +132,7 @@ def wipe_in_passes(dish: Dish, cloud: PointCloud, indices, yaws, replan, target:
 
 
 def wipe_record(record: dict, model: ContactModel, passes: int, slide: bool = False, retries: int = 0,
-                repair: bool = False) -> PassesRun:
+                repair: bool = False, reseat: bool = False) -> PassesRun:
     """``wipe_in_passes`` for a loaded plan file, replanned (and repaired) with its own settings and ``model``."""
     from sponge.check.execute import dish_for_plan, with_start_lead
     from sponge.plan.plan_file import cloud_from_record, presses_from_record, settings_from_record
@@ -145,7 +145,7 @@ def wipe_record(record: dict, model: ContactModel, passes: int, slide: bool = Fa
     start = record.get("start")
     run = wipe_in_passes(dish, cloud, indices, yaws, replanner(cloud, model, settings, sponge, spec),
                          settings.target, passes, slide, retries, sponge, spec, start,
-                         repairer(cloud, model, settings, sponge, spec) if repair else None)
+                         repairer(cloud, model, settings, sponge, spec) if repair else None, reseat)
     return dataclasses.replace(run, execution=with_start_lead(run.execution, cloud, indices, start))
 
 
