@@ -109,17 +109,19 @@ RETRY_TURNS_DEG = (45.0, -45.0)
 
 def execute(dish: Dish, cloud: PointCloud, indices, yaws, sponge: SpongeSpec = SpongeSpec(),
             spec: PressSpec = PressSpec(), rule: LabelRule = LabelRule(), sim: SimSpec = SimSpec(),
-            slide: bool = False, speed: float = 0.05, retries: int = 0, repair=None, reseat: bool = False) -> Execution:
+            slide: bool = False, speed: float = 0.05, retries: int = 0, repair=None,
+            reseat: bool = False) -> Execution:
     """Press at every (index, yaw) in order and label each press's contact on ``cloud``.
 
     With ``slide`` the sponge stays pressed between waypoints and slides over the surface at
     ``speed`` m/s (after a failed press it starts the next one afresh); what it touches on the way
     counts toward coverage. With ``reseat`` (implies ``slide``) the sponge that slid into a waypoint
     is lifted and pressed there afresh: a slid-in sponge is sheared and touches less than a fresh
-    press (on a plate's floor 40-90% of it), and the fresh press is what the models predict; what the
-    slid-in sponge touched counts with the slide's sweep. With ``retries`` a press that fails (its force does not settle, it is
-    blocked, ...: what a robot's force control notices) is lifted and pressed again at the same point
-    turned by ``RETRY_TURNS_DEG``, at most ``retries`` times; the first that converges counts.
+    press (37-91% of it on one plate plan, NOTES.md), and the fresh press is what the models
+    predict; what the slid-in sponge touched counts with the slide's sweep. With ``retries`` a press
+    that fails (its force does not settle, it is blocked, ...: what a robot's force control notices)
+    is lifted and pressed again at the same point turned by ``RETRY_TURNS_DEG``, at most ``retries``
+    times; the first that converges counts.
     When sliding, a press that would start from above (the slide to it lifts, or the press before
     failed) where it has no room at any yaw it may be tried at is made after the next press instead,
     reached by a slide from there (once; ``Execution.deferred``).

@@ -121,7 +121,8 @@ def wipe_in_passes(dish: Dish, cloud: PointCloud, indices, yaws, replan, target:
             indices, yaws = plan.indices, plan.yaws
             leads += float(np.linalg.norm(cloud.points[indices[0]] - last))
         hook = None if repair is None else repair(indices, yaws, made)
-        run = execute(dish, cloud, indices, yaws, sponge, spec, slide=slide, retries=retries, repair=hook, reseat=reseat)
+        run = execute(dish, cloud, indices, yaws, sponge, spec, slide=slide, retries=retries, repair=hook,
+                      reseat=reseat)
         runs.append(run)
         pass_of += [k] * len(run.indices)
         clean |= run.covered
