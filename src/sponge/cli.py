@@ -465,6 +465,9 @@ def cmd_execute(args) -> int:
 SPONGE_SIZE_HELP = ("L,W,H: a sponge of this length, width and thickness in metres (default 0.112,0.078,0.018), "
                     "meshed and held like the default one")
 
+RESEAT_HELP = ("slide between waypoints, and at each one lift and press afresh (a slid-in sponge is sheared and "
+               "touches less than the press the model predicted)")
+
 QUICK_BENCHMARK = dict(dishes=("plate",), placements=1, planners=("paper", "ilp"), models=("local", "rigid"),
                        target=0.6, centres=32, points=1024, n_sets=4)
 
@@ -654,9 +657,7 @@ def build_parser() -> argparse.ArgumentParser:
     x = sub.add_parser("execute", help="execute a plan in the physics and measure the coverage it gets")
     x.add_argument("--plan", required=True, help="plan.json written by 'sponge plan'")
     x.add_argument("--slide", action="store_true", help="stay pressed and slide between waypoints")
-    x.add_argument("--reseat", action="store_true",
-                   help="slide between waypoints, and at each one lift and press afresh (a slid-in sponge is "
-                        "sheared and touches less than the press the model predicted)")
+    x.add_argument("--reseat", action="store_true", help=RESEAT_HELP)
     x.add_argument("--retries", type=int, default=0, choices=[0, 1, 2],
                    help="press a failed waypoint again turned +45 degrees, then -45 (default 0: no retry)")
     x.add_argument("--passes", type=int, default=1, choices=range(1, 6), metavar="1..5",
@@ -686,9 +687,7 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--confidence", type=float, help="probability at which a point counts as covered (learned models)")
     b.add_argument("--seed", type=int, default=0)
     b.add_argument("--slide", action="store_true", help="execute with the sponge sliding between waypoints")
-    b.add_argument("--reseat", action="store_true",
-                   help="slide between waypoints, and at each one lift and press afresh (a slid-in sponge is "
-                        "sheared and touches less than the press the model predicted)")
+    b.add_argument("--reseat", action="store_true", help=RESEAT_HELP)
     b.add_argument("--strokes", action="store_true", help="plan greedy/ilp for sliding between presses (implies --slide)")
     b.add_argument("--retries", type=int, default=0, choices=[0, 1, 2],
                    help="execution presses a failed waypoint again turned +45, then -45 degrees (default 0)")

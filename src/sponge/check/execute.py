@@ -161,7 +161,7 @@ def execute(dish: Dish, cloud: PointCloud, indices, yaws, sponge: SpongeSpec = S
             result, on_the_way = moved.arrival, moved.swept
             slide_failures.append(moved.failure)
             length += moved.length
-            if reseat and result.converged and not moved.failure:  # a failed slide's arrival is a fresh press already
+            if reseat and not moved.failure:  # settled where it slid in (a failed slide's arrival is a fresh press)
                 on_the_way = on_the_way | result.contact
                 result = press(scene, cloud, index, yaw, spec, rule)
         else:
