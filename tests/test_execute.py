@@ -283,3 +283,22 @@ def test_a_reseated_waypoint_is_a_fresh_press_and_the_slid_in_sponge_counts_as_s
     assert np.array_equal(reseated.swept[1], slid.swept[1] | slid.contact[1])
     assert np.all(reseated.covered >= slid.covered) and np.all(reseated.covered >= pressed.covered)
     assert reseated.path_length == pytest.approx(slid.path_length)
+
+
+def test_a_reseated_waypoint_with_no_room_from_above_keeps_the_slid_in_sponge():
+    # On the pan's wall a slide from the floor settles where no fresh press fits from above at any
+    # turn: the waypoint keeps the sponge as it slid in, and the next slide starts from that state.
+    dish = make_dish("pan")
+    cloud = capture(dish, 1024)
+    floor, wall, other = cloud.nearest([-0.022, 0.063, 0.0]), 70, cloud.nearest([0.03, 0.03, 0.0])
+    yaws = [np.pi / 2] * 3
+    slid = execute(dish, cloud, [floor, wall, other], yaws, slide=True, retries=2)
+    reseated = execute(dish, cloud, [floor, wall, other], yaws, reseat=True, retries=2)
+    assert slid.converged.all() and reseated.converged.all() and slid.slide_failures[1] == ""
+    assert reseated.slide_failures[1].startswith("kept as slid in: pressed afresh it failed (blocked")
+    assert reseated.retries.tolist() == [0, 2, 0]
+    assert reseated.contact[1].sum() > 0 and np.array_equal(reseated.contact[1], slid.contact[1])
+    assert np.array_equal(reseated.swept[1], slid.swept[1])
+    # The scene is put back as it was: the slide on from the wall is the sliding run's, step for step.
+    assert reseated.slide_failures[2] == slid.slide_failures[2]
+    assert np.array_equal(reseated.swept[2], slid.swept[2]) and np.array_equal(reseated.contact[2], slid.contact[2])

@@ -35,7 +35,8 @@ class Execution:
         path_length: Open path between the press points (m); over the surface when sliding.
         wall_time: s.
         swept: (W, N) bool contact while sliding to each waypoint (all False without ``slide``).
-        slide_failures: (W,) str why the slide to each waypoint stopped early ("" when it did not).
+        slide_failures: (W,) str why the slide to each waypoint stopped early ("" when it did not), or
+            why a reseated waypoint kept the sponge as it slid in ("kept as slid in: ...").
         retries: (W,) int presses tried again with the sponge turned (``execute(retries=...)``).
         yaws: (W,) float yaw (radians) of the press that counted (the plan's, or a retry's).
         indices: (W,) int cloud indices of the presses, in the order pressed.
@@ -118,7 +119,9 @@ def execute(dish: Dish, cloud: PointCloud, indices, yaws, sponge: SpongeSpec = S
     counts toward coverage. With ``reseat`` (implies ``slide``) the sponge that slid into a waypoint
     is lifted and pressed there afresh: a slid-in sponge is sheared and touches less than a fresh
     press (37-91% of it on one plate plan, NOTES.md), and the fresh press is what the models
-    predict; what the slid-in sponge touched counts with the slide's sweep. With ``retries`` a press
+    predict; what the slid-in sponge touched counts with the slide's sweep. Where the fresh press
+    fails (after its retries) the sponge is put back as it slid in, which then counts as the
+    waypoint's press, and the next slide starts from there. With ``retries`` a press
     that fails (its force does not settle, it is blocked, ...: what a robot's force control notices)
     is lifted and pressed again at the same point turned by ``RETRY_TURNS_DEG``, at most ``retries``
     times; the first that converges counts.
@@ -156,12 +159,14 @@ def execute(dish: Dish, cloud: PointCloud, indices, yaws, sponge: SpongeSpec = S
         if slide and not deferred and k + 1 < len(queue) and no_room_from_above(index, yaw):
             queue[k], queue[k + 1] = queue[k + 1], (index, yaw, queue[k][2], True)
             continue
+        slid_in = None  # with reseat: the arrival, its slide's sweep and the scene's state then
         if slide and previous is not None and previous.converged:
             moved = slide_to(scene, cloud, previous.index, previous.yaw, index, yaw, spec, rule, speed, graph=graph)
             result, on_the_way = moved.arrival, moved.swept
             slide_failures.append(moved.failure)
             length += moved.length
             if reseat and not moved.failure:  # settled where it slid in (a failed slide's arrival is a fresh press)
+                slid_in = result, on_the_way, scene.snapshot()
                 on_the_way = on_the_way | result.contact
                 result = press(scene, cloud, index, yaw, spec, rule)
         else:
@@ -175,6 +180,11 @@ def execute(dish: Dish, cloud: PointCloud, indices, yaws, sponge: SpongeSpec = S
                 break
             result = press(scene, cloud, index, yaw + np.radians(turn), spec, rule)
             tried += 1
+        if slid_in is not None and not result.converged:
+            failed = result.failure
+            result, on_the_way, state = slid_in
+            scene.restore(state)
+            slide_failures[-1] = f"kept as slid in: pressed afresh it failed ({failed})"
         contact.append(result.contact)
         swept.append(on_the_way)
         converged.append(result.converged)

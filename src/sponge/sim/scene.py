@@ -143,6 +143,21 @@ class PressScene:
         self.model.body_pos[self.dish_body] = translation
         self.model.body_quat[self.dish_body] = quat
 
+    def snapshot(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """What ``restore`` needs to carry on from here: the simulation's state and where the dish stands."""
+        kind = mujoco.mjtState.mjSTATE_INTEGRATION
+        state = np.empty(mujoco.mj_stateSize(self.model, kind))
+        mujoco.mj_getState(self.model, self.data, state, kind)
+        return state, self.model.body_pos[self.dish_body].copy(), self.model.body_quat[self.dish_body].copy()
+
+    def restore(self, snapshot: tuple[np.ndarray, np.ndarray, np.ndarray]) -> None:
+        """Back to a ``snapshot``: the steps from there on are those that would have followed it."""
+        state, position, quat = snapshot
+        mujoco.mj_setState(self.model, self.data, state, mujoco.mjtState.mjSTATE_INTEGRATION)
+        self.model.body_pos[self.dish_body] = position
+        self.model.body_quat[self.dish_body] = quat
+        mujoco.mj_forward(self.model, self.data)
+
     def reset(self, finger_height: float, push_force: float) -> None:
         """Sponge at rest with its top at ``finger_height``, pushed down with ``push_force`` (N)."""
         mujoco.mj_resetData(self.model, self.data)
