@@ -163,6 +163,7 @@ def test_aggregate_means_and_placements_are_seeded():
             for k, (c, w) in enumerate([(0.9, 10), (1.0, 20)])]
     rows[1].update(failed_presses=1, retried_presses=3)  # rows[0] is from before retries: none counted
     rows[1].update(passes=2, first_pass_coverage=0.96, repair_presses=3)  # rows[0] from before passes: one pass
+    rows[1].update(kept_slid_in_presses=2)  # rows[0] from before --reseat kept slid-in sponges: none
     table = {(e["dish"], e["planner"]): e for e in aggregate(rows)}
     assert table[("a", "ilp")]["wiped_again"] == 1 and table[("a", "ilp")]["first_pass_coverage"] == pytest.approx(0.93)
     assert "1 run(s) wiped in more than one pass; after the first 93.00%" in markdown_table(aggregate(rows))
@@ -170,6 +171,7 @@ def test_aggregate_means_and_placements_are_seeded():
     assert table[("a", "ilp")]["coverage"] == pytest.approx(0.95)
     assert table[("a", "ilp")]["failed_presses"] == 1 and table[("a", "ilp")]["retried_presses"] == 3
     assert "| 1 (3) |" in markdown_table(aggregate(rows))
+    assert "2 waypoint(s) kept the sponge as it slid in" in markdown_table(aggregate(rows))
     assert table[("all dishes", "ilp")]["waypoints"] == 15
     assert placement(0, "bowl", 3) == placement(0, "bowl", 3) != placement(0, "bowl", 4)
 
@@ -296,7 +298,7 @@ def test_a_reseated_waypoint_with_no_room_from_above_keeps_the_slid_in_sponge():
     reseated = execute(dish, cloud, [floor, wall, other], yaws, reseat=True, retries=2)
     assert slid.converged.all() and reseated.converged.all() and slid.slide_failures[1] == ""
     assert reseated.slide_failures[1].startswith("kept as slid in: pressed afresh it failed (blocked")
-    assert reseated.retries.tolist() == [0, 2, 0]
+    assert reseated.retries.tolist() == [0, 2, 0] and reseated.summary()["kept_slid_in_presses"] == 1
     assert reseated.contact[1].sum() > 0 and np.array_equal(reseated.contact[1], slid.contact[1])
     assert np.array_equal(reseated.swept[1], slid.swept[1])
     # The scene is put back as it was: the slide on from the wall is the sliding run's, step for step.

@@ -23,6 +23,9 @@ from sponge.sim.slide import SurfaceGraph, slide_lifts
 from sponge.sim.slide import slide as slide_to
 from sponge.sim.sponge_body import SpongeSpec
 
+# How ``Execution.slide_failures`` begins where a reseated waypoint kept the sponge as it slid in.
+KEPT_SLID_IN = "kept as slid in"
+
 
 @dataclasses.dataclass(frozen=True, eq=False)
 class Execution:
@@ -59,6 +62,11 @@ class Execution:
     deferred: np.ndarray
 
     @property
+    def kept_slid_in(self) -> int:
+        """How many reseated waypoints kept the sponge as it slid in (their fresh press failed)."""
+        return sum(f.startswith(KEPT_SLID_IN) for f in self.slide_failures)
+
+    @property
     def covered(self) -> np.ndarray:
         return (self.contact | self.swept).any(axis=0)
 
@@ -82,7 +90,7 @@ class Execution:
         return {"coverage": round(self.coverage, 6), "waypoints": int(len(self.contact)),
                 "failed_presses": int((~self.converged).sum()), "path_length_m": round(self.path_length, 5),
                 "retried_presses": int((self.retries > 0).sum()), "repair_presses": int(self.repaired.sum()),
-                "deferred_presses": int(self.deferred.sum()),
+                "deferred_presses": int(self.deferred.sum()), "kept_slid_in_presses": self.kept_slid_in,
                 "press_coverage": round(float(self.contact.any(axis=0).mean()), 6) if len(self.contact) else 0.0,
                 "wall_time_s": round(self.wall_time, 2), "per_waypoint": per_waypoint}
 
@@ -184,7 +192,7 @@ def execute(dish: Dish, cloud: PointCloud, indices, yaws, sponge: SpongeSpec = S
             failed = result.failure
             result, on_the_way, state = slid_in
             scene.restore(state)
-            slide_failures[-1] = f"kept as slid in: pressed afresh it failed ({failed})"
+            slide_failures[-1] = f"{KEPT_SLID_IN}: pressed afresh it failed ({failed})"
         contact.append(result.contact)
         swept.append(on_the_way)
         converged.append(result.converged)
