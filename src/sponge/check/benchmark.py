@@ -299,7 +299,7 @@ def aggregate(rows: list[dict]) -> list[dict]:
             reachable_only=sum(m["target_used"] == "max" for m in members),
             wiped_again=sum(m.get("passes", 1) > 1 for m in members),  # rows from before passes: one pass
             repair_presses=statistics.mean(m.get("repair_presses", 0) for m in members),  # before --repair: 0
-            kept_slid_in=sum(m.get("kept_slid_in_presses", 0) for m in members),  # rows from before: none
+            kept_slid_in_presses=sum(m.get("kept_slid_in_presses", 0) for m in members),  # rows from before: none
             first_pass_coverage=statistics.mean(m.get("first_pass_coverage", m["coverage"]) for m in members)))
     return table
 
@@ -316,8 +316,8 @@ def markdown_table(table: list[dict]) -> str:
                          f"{e['first_pass_coverage'] * 100:.2f}%")
         if e["repair_presses"]:
             notes.append(f"{e['repair_presses']:.1f} of the waypoints added on the way (--repair)")
-        if e["kept_slid_in"]:
-            notes.append(f"{e['kept_slid_in']} waypoint(s) kept the sponge as it slid in (--reseat: the fresh "
+        if e["kept_slid_in_presses"]:
+            notes.append(f"{e['kept_slid_in_presses']} waypoint(s) kept the sponge as it slid in (--reseat: the fresh "
                          "press failed)")
         note = "; ".join(notes)
         lines.append(
