@@ -390,6 +390,10 @@ def test_strokes_make_the_presses_between_two_ends_of_a_straight_line_redundant(
     strokes = StrokePredictor(cloud, probabilities, at_threshold)
     sweep = strokes(line[0], 0.0, line[1], 0.0)
     assert sweep.any() and not (sweep > 0)[np.abs(cloud.points[:, 1]) > 0.04].any()  # a band the sponge wide
+    coarse = StrokePredictor(cloud, probabilities, at_threshold, spacing=0.04)
+    coarse_sweep = coarse(line[0], 0.0, line[1], 0.0)
+    assert 0 < coarse.maps < strokes.maps  # fewer presses predicted along the same course
+    assert coarse_sweep.sum() < sweep.sum() and np.all(sweep[coarse_sweep > 0] > 0)  # the rigid band, less of it
     kept, total = prune_with_strokes(np.array(line), yaws, presses, strokes, 1.0, None)
     assert list(kept) == [0, 2]  # the stroke from end to end wipes the footprint between
     before = presses.sum(axis=0) + sum(strokes(a, 0.0, b, 0.0) for a, b in zip(line[:-1], line[1:]))
@@ -414,6 +418,8 @@ def test_strokes_make_the_presses_between_two_ends_of_a_straight_line_redundant(
         (["--dish", "bowl", "--planner", "paper", "--strokes"], "--strokes needs"),
         (["--dish", "bowl", "--time-limit", "-1"], "--time-limit must be zero or positive"),
         (["--dish", "bowl", "--time-limit", "nan"], "--time-limit"),
+        (["--dish", "bowl", "--strokes", "--stroke-spacing", "0"], "--stroke-spacing must be"),
+        (["--dish", "bowl", "--strokes", "--stroke-spacing", "nan"], "--stroke-spacing must be"),
     ],
 )
 def test_plan_bad_input_is_one_line_and_exit_2(capsys, tmp_path, args, needle):

@@ -267,7 +267,8 @@ def cmd_plan(args) -> int:
     settings = PlanSettings(planner=args.planner, target=_target(args.target), centres=args.centres,
                             yaws_deg=_yaws(args.yaws), seed=args.seed,
                             time_limit=_not_negative(args.time_limit, "--time-limit", "seconds"),
-                            confidence=args.confidence, strokes=args.strokes, out_of_reach=args.out_of_reach)
+                            confidence=args.confidence, strokes=args.strokes, stroke_spacing=args.stroke_spacing,
+                            out_of_reach=args.out_of_reach)
     press = PressSpec(force=_positive(args.force, "--force", "newtons"))
     start = _floats(args.start, 3, "--start") if args.start else None
     model = resolve_model(args.model)
@@ -632,6 +633,8 @@ def build_parser() -> argparse.ArgumentParser:
                     "(default: the model's threshold; higher = more presses, fewer missed points)")
     pl.add_argument("--strokes", action="store_true", help="plan for sliding between presses (execute slides): "
                     "what the slides wipe counts, presses that then add nothing are dropped")
+    pl.add_argument("--stroke-spacing", type=float, default=0.015, help="with --strokes: metres between the "
+                    "presses a slide's wipe is predicted as (default 0.015; coarser plans faster, with more presses)")
     pl.add_argument("--yaws", default="-45,0,45,90", help="candidate yaws in degrees (default -45,0,45,90)")
     pl.add_argument("--start", help="X,Y,Z: the tool's start position (m), where the tour begins")
     pl.add_argument("--time-limit", type=float, default=0.0, help="seconds of branch and bound for --planner ilp "

@@ -49,6 +49,10 @@ class PlanSettings:
         strokes: For greedy/ilp: the plan is for execution with the sponge sliding between presses
             (``execute --slide``): what the slides are predicted to wipe counts toward coverage, and
             presses that then add nothing are dropped (``plan/strokes.py``).
+        stroke_spacing: With ``strokes``: a slide's wipe is predicted as presses this many metres apart
+            along its course. Coarser is faster and keeps more presses (on the goal benchmark's
+            placements 2.25 / 3 cm against 1.5 cm: 0.6 / 0.4x the strokes' time, 15 / 25% more
+            presses; ``benchmarks/stroke_spacing.py``).
         out_of_reach: For greedy/ilp, when no candidate set reaches ``target``: "stop" (an error naming the
             best reachable coverage), "max" (every reachable point) or "scale" (``target`` of the
             reachable points).
@@ -66,6 +70,7 @@ class PlanSettings:
     confidence: float | None = None
     fill_gaps: bool = True
     strokes: bool = False
+    stroke_spacing: float = 0.015
     out_of_reach: str = "stop"
     shorten: bool = True
 
@@ -80,6 +85,8 @@ class PlanSettings:
             raise InputError(f"unknown --out-of-reach {self.out_of_reach!r}; use one of {', '.join(OUT_OF_REACH)}")
         if self.centres < 1:
             raise InputError(f"--centres must be at least 1, got {self.centres}")
+        if not 0.001 <= self.stroke_spacing <= 0.1:
+            raise InputError(f"--stroke-spacing must be 0.001-0.1 m, got {self.stroke_spacing}")
 
     def to_dict(self) -> dict:
         return {**dataclasses.asdict(self), "yaws_deg": list(self.yaws_deg)}
@@ -232,7 +239,7 @@ def plan_coverage(cloud: PointCloud, model: ContactModel, settings: PlanSettings
         lower_bound, scored = max(relaxation.bound, cover.lower_bound or 0), len(candidates)
     if settings.strokes:
         tic = time.perf_counter()
-        strokes = StrokePredictor(cloud, probabilities, strengths)
+        strokes = StrokePredictor(cloud, probabilities, strengths, settings.stroke_spacing)
         needed = None if target_used is None else min(needed, int(covered.sum()))
         kept, total = prune_with_strokes(indices, yaws, matrix[rows], strokes, need, needed)
         indices, yaws, maps, covered = indices[kept], yaws[kept], maps[kept], reaches(total, need)
