@@ -1,11 +1,12 @@
 """Stroke plans at several course spacings: presses, predicted coverage and plan time, per placement.
 
 Usage: python benchmarks/stroke_spacing.py [--spacings 0.015,0.0225,0.03] [--seed 0] [--placements 3]
-                                           [--dishes bowl,plate] [--ycb] [--target 0.985] [--json FILE]
+                                           [--dishes DISHES] [--target 0.985] [--json FILE]
 
 The plans are those of the goal benchmark with ``--strokes`` (``sponge benchmark ... --planners ilp
 --confidence 0.9 --target 0.985 --out-of-reach scale --strokes``, bundled model, the benchmark's own
-placements and clouds), made once per spacing (``PlanSettings.stroke_spacing``): a slide's wipe is
+placements and clouds: a placement is drawn from the dish's name as written, so the default
+``--dishes`` are the goal command's, run from the repository's root), made once per spacing (``PlanSettings.stroke_spacing``): a slide's wipe is
 predicted as presses that far apart along its course. Plan time is the whole plan's, inference
 included, on this process's threads; "strokes s" is the part spent predicting the slides.
 """
@@ -14,7 +15,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import statistics
 from pathlib import Path
 
@@ -26,14 +26,13 @@ from sponge.perception.camera import look, sees_enough
 from sponge.perception.density import at_density
 from sponge.plan.planner import PlanSettings, plan_coverage
 
-SHARED = Path(os.environ.get("SPONGE_OBJECTS", Path(__file__).resolve().parents[2] / "shared" / "objects"))
+GOAL_DISHES = "bowl,plate,../shared/objects/bowl_ycb.obj,../shared/objects/plate_ycb.obj"
 
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--spacings", default="0.015,0.0225,0.03", help="course spacings to compare (m)")
-    parser.add_argument("--dishes", default="bowl,plate", help="built-in names and/or mesh files (Y up)")
-    parser.add_argument("--ycb", action="store_true", help="also the YCB bowl and plate from ../shared/objects")
+    parser.add_argument("--dishes", default=GOAL_DISHES, help="built-in names and/or mesh files (Y up)")
     parser.add_argument("--seed", type=int, default=0, help="the benchmark's seed (its placements)")
     parser.add_argument("--placements", type=int, default=3)
     parser.add_argument("--target", type=float, default=0.985)
@@ -41,8 +40,6 @@ def main():
     args = parser.parse_args()
     spacings = [float(s) for s in args.spacings.split(",")]
     names = [n for n in args.dishes.split(",") if n]
-    if args.ycb:
-        names += [str(SHARED / f"{n}_ycb.obj") for n in ("bowl", "plate")]
     model = load_model("default")
     rows = []
     print(f"{'dish':10s} {'#':>2s} {'spacing':>7s} {'presses':>7s} {'covered':>8s} {'strokes s':>9s} {'plan s':>7s}")
