@@ -51,7 +51,7 @@ class PlanSettings:
             presses that then add nothing are dropped (``plan/strokes.py``).
         stroke_spacing: With ``strokes``: a slide's wipe is predicted as presses this many metres apart
             along its course. Coarser is faster and keeps more presses (on the goal benchmark's
-            placements 2.25 / 3 cm against 1.5 cm: 0.6 / 0.4x the strokes' time, 15 / 25% more
+            placements 2.25 / 3 cm against 1.5 cm: 0.64 / 0.34x the strokes' time, 15 / 25% more
             presses; ``benchmarks/stroke_spacing.py``).
         out_of_reach: For greedy/ilp, when no candidate set reaches ``target``: "stop" (an error naming the
             best reachable coverage), "max" (every reachable point) or "scale" (``target`` of the
