@@ -18,11 +18,9 @@ import time
 import numpy as np
 import torch
 
-from sponge.check.benchmark import BenchmarkSpec, _learned_models, _model, benchmark_spacing, benchmark_sponge, placement
-from sponge.geometry.dishes import place_dish
+from sponge.check.benchmark import (BenchmarkSpec, _learned_models, _model, benchmark_spacing, benchmark_sponge,
+                                    placed_cloud)
 from sponge.geometry.mesh_io import resolve_dish
-from sponge.perception.camera import look
-from sponge.perception.density import at_density
 from sponge.plan.planner import PlanSettings, plan_coverage
 from sponge.sim.press import press
 from sponge.sim.scene import PressScene
@@ -49,10 +47,10 @@ def main() -> None:
     torch.set_num_threads(1)
     spec = BenchmarkSpec(dishes=(args.dish,), up_axis=args.up_axis, target=0.975, confidence=0.9,
                          out_of_reach="scale", seed=args.seed)
-    dish = place_dish(resolve_dish(args.dish, args.up_axis), *placement(args.seed, args.dish, args.placement))
     learned = _learned_models(spec)
     sponge = benchmark_sponge(learned)
-    cloud = at_density(look(dish).cloud, spec.points, benchmark_spacing(learned))
+    dish, cloud = placed_cloud(resolve_dish(args.dish, args.up_axis), args.dish, args.seed, args.placement,
+                               spec.points, benchmark_spacing(learned))
     settings = PlanSettings(planner="ilp", target=spec.target, seed=args.seed + args.placement,
                             confidence=spec.confidence, out_of_reach=spec.out_of_reach)
     plan = plan_coverage(cloud, _model("local", dish, learned, sponge), settings, sponge=sponge)

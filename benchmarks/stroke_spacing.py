@@ -18,12 +18,9 @@ import json
 import statistics
 from pathlib import Path
 
-from sponge.check.benchmark import placement
-from sponge.geometry.dishes import place_dish
+from sponge.check.benchmark import placed_cloud
 from sponge.geometry.mesh_io import resolve_dish
 from sponge.model.nets import load_model
-from sponge.perception.camera import look, sees_enough
-from sponge.perception.density import at_density
 from sponge.plan.planner import PlanSettings, plan_coverage
 
 GOAL_DISHES = "bowl,plate,../shared/objects/bowl_ycb.obj,../shared/objects/plate_ycb.obj"
@@ -46,9 +43,7 @@ def main():
     for name in names:
         base = resolve_dish(name, "y")
         for k in range(args.placements):
-            yaw, shift = placement(args.seed, name, k)  # as `sponge benchmark` draws them
-            cloud = at_density(sees_enough(look(place_dish(base, yaw, shift)), 2048).cloud, 2048,
-                               model.spacing_range)
+            _, cloud = placed_cloud(base, name, args.seed, k, 2048, model.spacing_range)  # as `sponge benchmark`
             for spacing in spacings:
                 settings = PlanSettings(planner="ilp", target=args.target, seed=args.seed + k, confidence=0.9,
                                         strokes=True, stroke_spacing=spacing, out_of_reach="scale")

@@ -20,7 +20,7 @@ from sponge.check.repair import repairer
 from sponge.exceptions import InputError
 from sponge.geometry.dishes import Dish, place_dish
 from sponge.geometry.mesh_io import resolve_dish
-from sponge.perception.camera import look, sees_enough
+from sponge.perception.camera import PointCloud, look, sees_enough
 from sponge.perception.density import at_density
 from sponge.plan.candidates import DEFAULT_YAWS_DEG
 from sponge.plan.plan_file import write_json
@@ -109,6 +109,15 @@ def placement(seed: int, dish: str, k: int) -> tuple[float, list[float]]:
     """The k-th random placement of a dish: yaw in [-180, 180) degrees, shift up to 10 cm on the table."""
     rng = np.random.default_rng([seed, k, *dish.encode()])
     return float(rng.uniform(-180, 180)), [float(rng.uniform(-0.1, 0.1)), float(rng.uniform(-0.1, 0.1)), 0.0]
+
+
+def placed_cloud(base: Dish, dish_name: str, seed: int, k: int, points: int, spacing) -> tuple[Dish, PointCloud]:
+    """The k-th placement of ``base`` (drawn from ``dish_name`` as written) and the cloud the benchmark plans on.
+
+    ``spacing``: the learned models' training-cloud spacing range (``benchmark_spacing``; None: any).
+    """
+    dish = place_dish(base, *placement(seed, dish_name, k))
+    return dish, at_density(sees_enough(look(dish), points).cloud, points, spacing)
 
 
 def _learned_models(spec: BenchmarkSpec) -> dict:
@@ -204,9 +213,7 @@ def run_benchmark(spec: BenchmarkSpec, out: str | Path, log=print, workers: int 
 
 def _run_placement(spec: BenchmarkSpec, dish_name: str, base: Dish, k: int, todo, learned: dict, keep) -> None:
     """Plan and execute placement ``k`` of a dish with every (model, planner) in ``todo``; ``keep(row)`` each."""
-    yaw, shift = placement(spec.seed, dish_name, k)
-    dish = place_dish(base, yaw, shift)
-    cloud = at_density(sees_enough(look(dish), spec.points).cloud, spec.points, benchmark_spacing(learned))
+    dish, cloud = placed_cloud(base, dish_name, spec.seed, k, spec.points, benchmark_spacing(learned))
     sponge = benchmark_sponge(learned)
     models = {name: _model(name, dish, learned, sponge) for name in {m for m, _ in todo}}
     for model_name, planner in todo:
