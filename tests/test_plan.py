@@ -25,6 +25,7 @@ from sponge.plan.tour import order_twins, path_length, shortest_tour, two_opt, y
 from sponge.sim.frames import tool_rotation
 from sponge.sim.press import PressSpec, start_height
 from sponge.sim.scene import PressScene
+from sponge.sim.slide import SurfaceGraph
 from sponge.sim.sponge_body import SpongeSpec
 from sponge.sim.validation import grid_cloud
 
@@ -403,6 +404,21 @@ def test_strokes_make_the_presses_between_two_ends_of_a_straight_line_redundant(
     kept, _ = prune_with_strokes(np.array(line), yaws, -np.log1p(-np.minimum(presses, 0.999)), doubtful,
                                  -np.log1p(-0.9), None)
     assert len(kept) == len(line)
+
+
+def test_surface_paths_are_short_even_and_the_same_from_the_cache():
+    cloud = grid_cloud(0.0, step=0.004, half=0.06)
+    graph = SurfaceGraph(cloud)
+    start, end = (int(np.argmin(np.linalg.norm(cloud.points - p, axis=1))) for p in ([-0.05, -0.02, 0], [0.05, 0.03, 0]))
+    points, normals = graph.path(start, end, 0.005)
+    assert np.allclose(points[[0, -1]], cloud.points[[start, end]]) and np.allclose(normals, [0, 0, 1])
+    steps = np.linalg.norm(np.diff(points, axis=0), axis=1)
+    assert steps.max() <= 0.005 + 1e-12 and steps.min() > 0.004  # even along the way (chords of its bends)
+    straight = np.linalg.norm(cloud.points[end] - cloud.points[start])
+    assert straight <= steps.sum() <= 1.09 * straight  # 8 neighbours on a grid: at most 8% longer
+    again, back = graph.path(start, end, 0.005), SurfaceGraph(cloud).path(end, start, 0.005)
+    assert np.array_equal(again[0], points) and np.array_equal(again[1], normals)
+    assert np.isclose(np.linalg.norm(np.diff(back[0], axis=0), axis=1).sum(), steps.sum())
 
 
 @pytest.mark.parametrize(

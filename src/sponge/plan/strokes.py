@@ -38,6 +38,9 @@ class StrokePredictor:
         self.prefetch([(start, start_yaw, end, end_yaw)])
         return self._cache[self._key(start, start_yaw, end, end_yaw)]
 
+    def known(self, start, start_yaw, end, end_yaw) -> bool:
+        return self._key(start, start_yaw, end, end_yaw) in self._cache
+
     @staticmethod
     def _key(start, start_yaw, end, end_yaw):
         return int(start), float(start_yaw), int(end), float(end_yaw)
@@ -96,10 +99,16 @@ def prune_with_strokes(indices, yaws, press_strengths: np.ndarray, strokes: Stro
         strokes.prefetch([ends(a, b) for a, b in zip(keep[:-2], keep[2:])])  # the strokes that may replace a press
         covered = reaches(total, need)
         alone = (~reaches(total - press_strengths, need) & covered).sum(axis=1)  # points only this press holds
-        for press in sorted(keep, key=lambda p: alone[p]):
+        order = sorted(keep, key=lambda p: alone[p])
+        for n, press in enumerate(order):
             if len(keep) == 1:
                 break
             at = keep.index(press)
+            if 0 < at < len(keep) - 1 and not strokes.known(*ends(keep[at - 1], keep[at + 1])):
+                # One at a time a stroke's few maps cost 3x as much each as in a batch: predict the joined
+                # strokes of all the presses still to try, as they stand now (a removal changes two).
+                strokes.prefetch([ends(keep[j - 1], keep[j + 1])
+                                  for j in map(keep.index, order[n:]) if 0 < j < len(keep) - 1])
             trial = total - press_strengths[press]
             if at > 0:
                 trial = trial - legs[at - 1]
