@@ -409,7 +409,8 @@ def test_strokes_make_the_presses_between_two_ends_of_a_straight_line_redundant(
 def test_surface_paths_are_short_even_and_the_same_from_the_cache():
     cloud = grid_cloud(0.0, step=0.004, half=0.06)
     graph = SurfaceGraph(cloud)
-    start, end = (int(np.argmin(np.linalg.norm(cloud.points - p, axis=1))) for p in ([-0.05, -0.02, 0], [0.05, 0.03, 0]))
+    start, end = (int(np.argmin(np.linalg.norm(cloud.points - p, axis=1)))
+                  for p in ([-0.05, -0.02, 0], [0.05, 0.03, 0]))
     points, normals = graph.path(start, end, 0.005)
     assert np.allclose(points[[0, -1]], cloud.points[[start, end]]) and np.allclose(normals, [0, 0, 1])
     steps = np.linalg.norm(np.diff(points, axis=0), axis=1)

@@ -85,7 +85,9 @@ def prune_with_strokes(indices, yaws, press_strengths: np.ndarray, strokes: Stro
     def stroke(a, b):
         return strokes(*ends(a, b))
 
-    strokes.prefetch([ends(a, b) for a, b in zip(keep[:-1], keep[1:])])
+    # The legs and the strokes that may replace a press, in one batch (more maps a batch, faster each).
+    strokes.prefetch([ends(a, b) for a, b in zip(keep[:-1], keep[1:])]
+                     + [ends(a, b) for a, b in zip(keep[:-2], keep[2:])])
     legs = [stroke(a, b) for a, b in zip(keep[:-1], keep[1:])]
     total = press_strengths.sum(axis=0) + (np.sum(legs, axis=0) if legs else 0.0)
     required = reaches(total, need) if needed is None else None
