@@ -202,6 +202,8 @@ def test_sliding_between_two_presses_wipes_the_band_between_them():
     (["--models", "paper"], "--paper-model"),
     (["--models", "local", "--local-model", "no/such/folder", "--placements", "1"], "not a model folder"),
     (["--placements", "0"], "at least 1"),
+    (["--confidence", "1.5"], "--confidence must be"),
+    (["--strokes", "--stroke-trust", "0"], "--stroke-trust must be"),
     (["--workers", "0"], "--workers must be at least 1"),
     (["--dishes", "teapot"], "unknown dish"),
     (["--yaws", "0,nan"], "finite"),

@@ -404,6 +404,10 @@ def test_strokes_make_the_presses_between_two_ends_of_a_straight_line_redundant(
     kept, _ = prune_with_strokes(np.array(line), yaws, -np.log1p(-np.minimum(presses, 0.999)), doubtful,
                                  -np.log1p(-0.9), None)
     assert len(kept) == len(line)
+    trusted = StrokePredictor(cloud, probabilities, lambda p: -np.log1p(-np.minimum(p, 0.999)), trust=1.0)
+    kept, _ = prune_with_strokes(np.array(line), yaws, -np.log1p(-np.minimum(presses, 0.999)), trusted,
+                                 -np.log1p(-0.9), None)
+    assert list(kept) == [0, 2]  # trusted fully, the stroke alone covers what the middle press did
 
 
 def test_surface_paths_are_short_even_and_the_same_from_the_cache():
@@ -437,6 +441,8 @@ def test_surface_paths_are_short_even_and_the_same_from_the_cache():
         (["--dish", "bowl", "--time-limit", "nan"], "--time-limit"),
         (["--dish", "bowl", "--strokes", "--stroke-spacing", "0"], "--stroke-spacing must be"),
         (["--dish", "bowl", "--strokes", "--stroke-spacing", "nan"], "--stroke-spacing must be"),
+        (["--dish", "bowl", "--strokes", "--stroke-trust", "1.5"], "--stroke-trust must be"),
+        (["--dish", "bowl", "--strokes", "--stroke-trust", "nan"], "--stroke-trust must be"),
     ],
 )
 def test_plan_bad_input_is_one_line_and_exit_2(capsys, tmp_path, args, needle):

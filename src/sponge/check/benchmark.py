@@ -53,6 +53,7 @@ class BenchmarkSpec:
         slide: Execute with the sponge sliding between waypoints (``execute(slide=True)``).
         reseat: Slide, and lift and press afresh at every waypoint slid into (``execute(reseat=True)``).
         strokes: Plan greedy/ilp for sliding (``PlanSettings.strokes``); implies ``slide``.
+        stroke_trust: ``PlanSettings.stroke_trust`` of those plans.
         retries: Failed presses pressed again turned (``execute(retries=...)``).
         passes: Wipe in up to this many passes, each planned for what the earlier ones really missed
             (``check/passes.py``); 1: the plan executed open loop, as in the paper.
@@ -78,6 +79,7 @@ class BenchmarkSpec:
     local_model: str = "default"
     slide: bool = False
     strokes: bool = False
+    stroke_trust: float = 0.75
     retries: int = 0
     passes: int = 1
     repair: bool = False
@@ -98,6 +100,8 @@ class BenchmarkSpec:
             raise InputError(f"--passes must be 1..{MAX_PASSES}, got {self.passes}")
         if self.placements < 1:
             raise InputError(f"--placements must be at least 1, got {self.placements}")
+        # The plans' settings, refused here rather than in a worker after the first executions.
+        PlanSettings(centres=self.centres, confidence=self.confidence, stroke_trust=self.stroke_trust)
 
     def key(self) -> dict:
         skipped = ("dishes", "placements", "planners", "models")
@@ -224,6 +228,7 @@ def _run_placement(spec: BenchmarkSpec, dish_name: str, base: Dish, k: int, todo
                                 confidence=None if model_name in ("rigid", "oracle") else spec.confidence,
                                 fill_gaps=model_name != "oracle",
                                 strokes=spec.strokes and planner != "paper" and model_name != "oracle",
+                                stroke_trust=spec.stroke_trust,
                                 out_of_reach=spec.out_of_reach)
         plan = plan_coverage(cloud, model, settings, sponge=sponge)
         wiped = wipe_in_passes(dish, cloud, plan.indices, plan.yaws, replanner(cloud, model, settings, sponge),

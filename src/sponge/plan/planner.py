@@ -53,6 +53,9 @@ class PlanSettings:
             along its course. Coarser is faster and keeps more presses (on the goal benchmark's
             placements 2.25 / 3 cm against 1.5 cm: 0.64 / 0.34x the strokes' time, 15 / 25% more
             presses; ``benchmarks/stroke_spacing.py``).
+        stroke_trust: With ``strokes``: the share of the model's probability a slide's wipe counts with
+            (slides stop early now and then). Under 0.9 at ``confidence`` 0.9 no point is covered by a
+            stroke alone.
         out_of_reach: For greedy/ilp, when no candidate set reaches ``target``: "stop" (an error naming the
             best reachable coverage), "max" (every reachable point) or "scale" (``target`` of the
             reachable points).
@@ -71,6 +74,7 @@ class PlanSettings:
     fill_gaps: bool = True
     strokes: bool = False
     stroke_spacing: float = 0.015
+    stroke_trust: float = 0.75
     out_of_reach: str = "stop"
     shorten: bool = True
 
@@ -87,6 +91,8 @@ class PlanSettings:
             raise InputError(f"--centres must be at least 1, got {self.centres}")
         if not 0.001 <= self.stroke_spacing <= 0.1:
             raise InputError(f"--stroke-spacing must be 0.001-0.1 m, got {self.stroke_spacing}")
+        if not 0 < self.stroke_trust <= 1:
+            raise InputError(f"--stroke-trust must be a fraction in (0, 1], got {self.stroke_trust}")
 
     def to_dict(self) -> dict:
         return {**dataclasses.asdict(self), "yaws_deg": list(self.yaws_deg)}
@@ -239,7 +245,7 @@ def plan_coverage(cloud: PointCloud, model: ContactModel, settings: PlanSettings
         lower_bound, scored = max(relaxation.bound, cover.lower_bound or 0), len(candidates)
     if settings.strokes:
         tic = time.perf_counter()
-        strokes = StrokePredictor(cloud, probabilities, strengths, settings.stroke_spacing)
+        strokes = StrokePredictor(cloud, probabilities, strengths, settings.stroke_spacing, settings.stroke_trust)
         needed = None if target_used is None else min(needed, int(covered.sum()))
         kept, total = prune_with_strokes(indices, yaws, matrix[rows], strokes, need, needed)
         indices, yaws, maps, covered = indices[kept], yaws[kept], maps[kept], reaches(total, need)
