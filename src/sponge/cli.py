@@ -488,8 +488,8 @@ def cmd_benchmark(args) -> int:
                              planners=names(args.planners), models=names(args.models), target=_target(args.target),
                              centres=args.centres, seed=args.seed, paper_model=args.paper_model,
                              local_model=args.local_model, confidence=args.confidence, slide=args.slide, strokes=args.strokes,
-                             stroke_trust=args.stroke_trust, out_of_reach=args.out_of_reach, retries=args.retries, passes=args.passes,
-                             repair=args.repair, reseat=args.reseat, yaws_deg=_yaws(args.yaws))
+                             stroke_trust=args.stroke_trust, out_of_reach=args.out_of_reach, retries=args.retries,
+                             passes=args.passes, repair=args.repair, reseat=args.reseat, yaws_deg=_yaws(args.yaws))
     rows = run_benchmark(spec, args.out, log=(lambda text: None) if args.json else print, workers=args.workers)
     outputs = save_outputs(rows, args.out)
     if args.json:

@@ -54,8 +54,8 @@ class PlanSettings:
             placements 2.25 / 3 cm against 1.5 cm: 0.64 / 0.34x the strokes' time, 15 / 25% more
             presses; ``benchmarks/stroke_spacing.py``).
         stroke_trust: With ``strokes``: the share of the model's probability a slide's wipe counts with
-            (slides stop early now and then). Under 0.9 at ``confidence`` 0.9 no point is covered by a
-            stroke alone.
+            (slides stop early now and then). At 0.9 or less, with ``confidence`` 0.9, no point is
+            covered by a stroke alone.
         out_of_reach: For greedy/ilp, when no candidate set reaches ``target``: "stop" (an error naming the
             best reachable coverage), "max" (every reachable point) or "scale" (``target`` of the
             reachable points).
