@@ -98,7 +98,6 @@ def prune_with_strokes(indices, yaws, press_strengths: np.ndarray, strokes: Stro
 
     for _ in range(passes):
         removed = False
-        strokes.prefetch([ends(a, b) for a, b in zip(keep[:-2], keep[2:])])  # the strokes that may replace a press
         covered = reaches(total, need)
         alone = (~reaches(total - press_strengths, need) & covered).sum(axis=1)  # points only this press holds
         order = sorted(keep, key=lambda p: alone[p])
@@ -108,7 +107,8 @@ def prune_with_strokes(indices, yaws, press_strengths: np.ndarray, strokes: Stro
             at = keep.index(press)
             if 0 < at < len(keep) - 1 and not strokes.known(*ends(keep[at - 1], keep[at + 1])):
                 # One at a time a stroke's few maps cost 3x as much each as in a batch: predict the joined
-                # strokes of all the presses still to try, as they stand now (a removal changes two).
+                # strokes of all the presses still to try, as they stand now (a removal changes two; after
+                # the first pass this is where a pass's new joined strokes come from).
                 strokes.prefetch([ends(keep[j - 1], keep[j + 1])
                                   for j in map(keep.index, order[n:]) if 0 < j < len(keep) - 1])
             trial = total - press_strengths[press]
