@@ -42,8 +42,6 @@ def main():
     parser.add_argument("--strokes", action="store_true", help="also the ILP plan for sliding between presses")
     parser.add_argument("--json", help="also write the rows here")
     args = parser.parse_args()
-    if args.strokes and args.confidence is None:
-        parser.error("--strokes needs --confidence (e.g. 0.9)")
     target = None if args.target == "max" else float(args.target)
     model = load_model(args.model)
     dishes = [resolve_dish(name, args.up_axis) for name in args.dishes.split(",") if name]

@@ -149,8 +149,8 @@ def test_benchmark_workers_give_the_serial_rows_and_resume(tmp_path):
     before = (tmp_path / "workers" / "results.json").read_bytes()
     assert run_benchmark(spec, tmp_path / "workers", log=lambda text: None, workers=2) == side_by_side
     assert (tmp_path / "workers" / "results.json").read_bytes() == before  # nothing reran
-    # Files from before the strokes' trust was 0.3 by default recorded 0.75: without strokes it does not
-    # matter, and they resume.
+    # Files from before the strokes' trust had a mode-dependent default recorded 0.75: without strokes it
+    # does not matter, and they resume.
     saved = json.loads(before)
     (tmp_path / "workers" / "results.json").write_text(json.dumps({**saved, "spec": {**saved["spec"], "stroke_trust": 0.75}}))
     assert run_benchmark(spec, tmp_path / "workers", log=lambda text: None) == side_by_side
@@ -209,8 +209,7 @@ def test_sliding_between_two_presses_wipes_the_band_between_them():
     (["--models", "local", "--local-model", "no/such/folder", "--placements", "1"], "not a model folder"),
     (["--placements", "0"], "at least 1"),
     (["--confidence", "1.5"], "--confidence must be"),
-    (["--strokes", "--stroke-trust", "0", "--confidence", "0.9"], "--stroke-trust must be"),
-    (["--strokes"], "--strokes needs --confidence"),
+    (["--strokes", "--stroke-trust", "0"], "--stroke-trust must be"),
     (["--workers", "0"], "--workers must be at least 1"),
     (["--dishes", "teapot"], "unknown dish"),
     (["--yaws", "0,nan"], "finite"),

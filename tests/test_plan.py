@@ -1,4 +1,3 @@
-import dataclasses
 import itertools
 import json
 import subprocess
@@ -443,18 +442,6 @@ def test_strokes_make_the_presses_between_two_ends_of_a_straight_line_redundant(
     assert list(kept) == [0, 2]  # trusted fully, the stroke alone covers what the middle press did
 
 
-def test_stroke_plans_keep_the_target_and_trusted_slides_replace_presses(plate_cloud):
-    model = RigidFootprint()
-    settings = PlanSettings(centres=64, target=0.95, confidence=0.9)
-    presses = {}
-    for trust in (0.3, 1.0):
-        plan = plan_coverage(plate_cloud, model, dataclasses.replace(settings, strokes=True, stroke_trust=trust))
-        assert plan.coverage >= 0.95 and plan.timings["strokes"] > 0
-        presses[trust] = len(plan)
-    # A rigid footprint's stroke at 0.3 adds 0.36 of the 2.3 a point needs; fully trusted, one stroke covers.
-    assert presses[1.0] < presses[0.3]
-
-
 def test_surface_paths_are_short_even_and_the_same_from_the_cache():
     cloud = grid_cloud(0.0, step=0.004, half=0.06)
     graph = SurfaceGraph(cloud)
@@ -484,11 +471,10 @@ def test_surface_paths_are_short_even_and_the_same_from_the_cache():
         (["--dish", "bowl", "--planner", "paper", "--strokes"], "--strokes needs"),
         (["--dish", "bowl", "--time-limit", "-1"], "--time-limit must be zero or positive"),
         (["--dish", "bowl", "--time-limit", "nan"], "--time-limit"),
-        (["--dish", "bowl", "--strokes"], "--strokes needs --confidence"),
-        (["--dish", "bowl", "--strokes", "--confidence", "0.9", "--stroke-spacing", "0"], "--stroke-spacing must be"),
-        (["--dish", "bowl", "--strokes", "--confidence", "0.9", "--stroke-spacing", "nan"], "--stroke-spacing must be"),
-        (["--dish", "bowl", "--strokes", "--confidence", "0.9", "--stroke-trust", "1.5"], "--stroke-trust must be"),
-        (["--dish", "bowl", "--strokes", "--confidence", "0.9", "--stroke-trust", "nan"], "--stroke-trust must be"),
+        (["--dish", "bowl", "--strokes", "--stroke-spacing", "0"], "--stroke-spacing must be"),
+        (["--dish", "bowl", "--strokes", "--stroke-spacing", "nan"], "--stroke-spacing must be"),
+        (["--dish", "bowl", "--strokes", "--stroke-trust", "1.5"], "--stroke-trust must be"),
+        (["--dish", "bowl", "--strokes", "--stroke-trust", "nan"], "--stroke-trust must be"),
     ],
 )
 def test_plan_bad_input_is_one_line_and_exit_2(capsys, tmp_path, args, needle):

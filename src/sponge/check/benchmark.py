@@ -52,9 +52,8 @@ class BenchmarkSpec:
         paper_model, local_model: Folders of the trained paper and local models ("default": bundled).
         slide: Execute with the sponge sliding between waypoints (``execute(slide=True)``).
         reseat: Slide, and lift and press afresh at every waypoint slid into (``execute(reseat=True)``).
-        strokes: Plan greedy/ilp for sliding (``PlanSettings.strokes``; the learned models' plans, which
-            have ``confidence``); implies ``slide``.
-        stroke_trust: ``PlanSettings.stroke_trust`` of those plans.
+        strokes: Plan greedy/ilp for sliding (``PlanSettings.strokes``); implies ``slide``.
+        stroke_trust: ``PlanSettings.stroke_trust`` of those plans (None: its default).
         retries: Failed presses pressed again turned (``execute(retries=...)``).
         passes: Wipe in up to this many passes, each planned for what the earlier ones really missed
             (``check/passes.py``); 1: the plan executed open loop, as in the paper.
@@ -80,7 +79,7 @@ class BenchmarkSpec:
     local_model: str = "default"
     slide: bool = False
     strokes: bool = False
-    stroke_trust: float = 0.3
+    stroke_trust: float | None = None
     retries: int = 0
     passes: int = 1
     repair: bool = False
@@ -102,8 +101,7 @@ class BenchmarkSpec:
         if self.placements < 1:
             raise InputError(f"--placements must be at least 1, got {self.placements}")
         # The plans' settings, refused here rather than in a worker after the first executions.
-        PlanSettings(centres=self.centres, confidence=self.confidence, strokes=self.strokes,
-                     stroke_trust=self.stroke_trust)
+        PlanSettings(centres=self.centres, confidence=self.confidence, stroke_trust=self.stroke_trust)
 
     def key(self) -> dict:
         """The settings a results file must share to be resumed (the strokes' trust only with strokes)."""
@@ -233,7 +231,7 @@ def _run_placement(spec: BenchmarkSpec, dish_name: str, base: Dish, k: int, todo
                                 yaws_deg=spec.yaws_deg,
                                 confidence=None if model_name in ("rigid", "oracle") else spec.confidence,
                                 fill_gaps=model_name != "oracle",
-                                strokes=spec.strokes and planner != "paper" and model_name not in ("rigid", "oracle"),
+                                strokes=spec.strokes and planner != "paper" and model_name != "oracle",
                                 stroke_trust=spec.stroke_trust,
                                 out_of_reach=spec.out_of_reach)
         plan = plan_coverage(cloud, model, settings, sponge=sponge)

@@ -46,14 +46,15 @@ class PlanSettings:
             so points the model is unsure of get more than one press. None: a point is covered by a
             press whose probability reaches the model's own threshold (its F1-tuned decision). The
             paper planner always uses the threshold.
-        strokes: For greedy/ilp with ``confidence``: the plan is for execution with the sponge sliding between presses
+        strokes: For greedy/ilp: the plan is for execution with the sponge sliding between presses
             (``execute --slide``): what the slides are predicted to wipe counts toward coverage, and
             presses that then add nothing are dropped (``plan/strokes.py``).
         stroke_spacing: With ``strokes``: a slide's wipe is predicted from presses this many metres
             apart along its course (and those at its ends), each carried along with the tool.
         stroke_trust: With ``strokes``: the share of the model's probability a slide's wipe counts with
-            (slides stop early now and then, the sheared sponge touches less than the pressed one, and the
-            model's errors repeat along a slide; 0.3 chosen by executing plans, BENCHMARKS.md).
+            (slides stop early now and then, and the model's errors repeat along one). None: 0.3 with
+            ``confidence`` (chosen by executing plans, BENCHMARKS.md), 0.75 at the model's threshold
+            (a stroke's point then counts where its probability reaches the threshold / 0.75).
         out_of_reach: For greedy/ilp, when no candidate set reaches ``target``: "stop" (an error naming the
             best reachable coverage), "max" (every reachable point) or "scale" (``target`` of the
             reachable points).
@@ -72,7 +73,7 @@ class PlanSettings:
     fill_gaps: bool = True
     strokes: bool = False
     stroke_spacing: float = 0.045
-    stroke_trust: float = 0.3
+    stroke_trust: float | None = None
     out_of_reach: str = "stop"
     shorten: bool = True
 
@@ -83,15 +84,14 @@ class PlanSettings:
             raise InputError(f"unknown planner {self.planner!r}; use one of {', '.join(PLANNERS)}")
         if self.strokes and self.planner == "paper":
             raise InputError("--strokes needs --planner greedy or ilp (the paper planner plans isolated presses)")
-        if self.strokes and self.confidence is None:
-            raise InputError("--strokes needs --confidence P (e.g. 0.9): a slide's wipe adds to the presses' "
-                             "chances of touching a point, which the model's threshold alone cannot count")
         if self.out_of_reach not in OUT_OF_REACH:
             raise InputError(f"unknown --out-of-reach {self.out_of_reach!r}; use one of {', '.join(OUT_OF_REACH)}")
         if self.centres < 1:
             raise InputError(f"--centres must be at least 1, got {self.centres}")
         if not 0.001 <= self.stroke_spacing <= 0.1:
             raise InputError(f"--stroke-spacing must be 0.001-0.1 m, got {self.stroke_spacing}")
+        if self.stroke_trust is None:
+            object.__setattr__(self, "stroke_trust", 0.75 if self.confidence is None else 0.3)
         if not 0 < self.stroke_trust <= 1:
             raise InputError(f"--stroke-trust must be a fraction in (0, 1], got {self.stroke_trust}")
 
