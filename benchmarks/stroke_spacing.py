@@ -1,15 +1,14 @@
 """Stroke plans at several course spacings: presses, predicted coverage and plan time, per placement.
 
-Usage: python benchmarks/stroke_spacing.py [--spacings 0.015,0.045,0.09] [--seed 0] [--placements 3]
+Usage: python benchmarks/stroke_spacing.py [--spacings 0.015,0.0225,0.03] [--seed 0] [--placements 3]
                                            [--dishes DISHES] [--target 0.985] [--json FILE]
 
 The plans are those of the goal benchmark with ``--strokes`` (``sponge benchmark ... --planners ilp
 --confidence 0.9 --target 0.985 --out-of-reach scale --strokes``, bundled model, the benchmark's own
 placements and clouds: a placement is drawn from the dish's name as written, so the default
-``--dishes`` are the goal command's, run from the repository's root), made once per spacing
-(``PlanSettings.stroke_spacing``): a slide's wipe is predicted from presses that far apart along its
-course, and those at its ends, each carried along with the tool. Plan time is the whole plan's,
-inference included, on this process's threads; "strokes s" is the part spent predicting the slides.
+``--dishes`` are the goal command's, run from the repository's root), made once per spacing (``PlanSettings.stroke_spacing``): a slide's wipe is
+predicted as presses that far apart along its course. Plan time is the whole plan's, inference
+included, on this process's threads; "strokes s" is the part spent predicting the slides.
 """
 
 from __future__ import annotations
@@ -29,7 +28,7 @@ GOAL_DISHES = "bowl,plate,../shared/objects/bowl_ycb.obj,../shared/objects/plate
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--spacings", default="0.015,0.045,0.09", help="course spacings to compare (m)")
+    parser.add_argument("--spacings", default="0.015,0.0225,0.03", help="course spacings to compare (m)")
     parser.add_argument("--dishes", default=GOAL_DISHES, help="built-in names and/or mesh files (Y up)")
     parser.add_argument("--seed", type=int, default=0, help="the benchmark's seed (its placements)")
     parser.add_argument("--placements", type=int, default=3)

@@ -149,12 +149,6 @@ def test_benchmark_workers_give_the_serial_rows_and_resume(tmp_path):
     before = (tmp_path / "workers" / "results.json").read_bytes()
     assert run_benchmark(spec, tmp_path / "workers", log=lambda text: None, workers=2) == side_by_side
     assert (tmp_path / "workers" / "results.json").read_bytes() == before  # nothing reran
-    # Files from before the strokes' trust had a mode-dependent default recorded 0.75: without strokes it
-    # does not matter, and they resume.
-    saved = json.loads(before)
-    (tmp_path / "workers" / "results.json").write_text(json.dumps({**saved, "spec": {**saved["spec"], "stroke_trust": 0.75}}))
-    assert run_benchmark(spec, tmp_path / "workers", log=lambda text: None) == side_by_side
-    (tmp_path / "workers" / "results.json").write_bytes(before)
     with pytest.raises(InputError, match="other settings"):  # the candidate yaws are part of what was run
         run_benchmark(dataclasses.replace(spec, yaws_deg=(0.0, 90.0)), tmp_path / "workers", log=lambda text: None)
     assert (tmp_path / "workers" / "results.json").read_bytes() == before

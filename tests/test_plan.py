@@ -374,41 +374,6 @@ def test_plan_cli_writes_plan_picture_and_view(tmp_path):
     assert "plotly" in html and len(html) > 1_000_000  # carries its own script: works offline
 
 
-def test_a_stroke_wipes_the_band_between_its_ends_and_the_sector_a_turn_sweeps():
-    cloud = grid_cloud(0.0, step=0.004, half=0.16)
-    model = RigidFootprint()
-    length, width = (s / 2 for s in SpongeSpec().size[:2])
-    x, y = cloud.points[:, 0], cloud.points[:, 1]
-
-    def probabilities(indices, yaws):
-        return model.predict(cloud, indices, yaws)
-
-    def at(px):
-        return int(np.argmin(np.linalg.norm(cloud.points - [px, 0, 0], axis=1)))
-
-    # Footprints 11.2 cm long centred at x = -12 and +12 cm: 1.6 cm of floor between them.
-    band = (np.abs(x) < 0.12 - length - 0.004) & (np.abs(y) < width - 0.004)
-    under_ends = (np.abs(np.abs(x) - 0.12) < length - 0.004) & (np.abs(y) < width - 0.004)
-    maps = []
-    for spacing in (0.015, 0.045):
-        strokes = StrokePredictor(cloud, probabilities, lambda p: p, spacing=spacing, trust=1.0)
-        wiped = strokes(at(-0.12), 0.0, at(0.12), 0.0) >= model.threshold
-        maps.append(strokes.maps)  # the ends and the presses between them, every ``spacing`` along 24 cm
-        assert wiped[band].all() and not wiped[np.abs(y) > width + 0.006].any()  # the band, the sponge wide
-        assert not wiped[under_ends].any()  # what the ends press is not wiped anew
-    assert maps[0] >= 2 + 15 and 2 + 5 <= maps[1] < maps[0]
-    # Turned in place by 90 degrees the sponge's corners sweep out to its half diagonal, beyond both footprints.
-    cloud = grid_cloud(0.0, step=0.002, half=0.08)
-    x, y = cloud.points[:, 0], cloud.points[:, 1]
-    strokes = StrokePredictor(cloud, probabilities, lambda p: p, trust=1.0)
-    turned = strokes(at(0.0), 0.0, at(0.0), np.pi / 2) >= model.threshold
-    in_either = (((np.abs(x) < length + 0.004) & (np.abs(y) < width + 0.004))
-                 | ((np.abs(y) < length + 0.004) & (np.abs(x) < width + 0.004)))
-    assert (turned & ~in_either).sum() >= 20
-    assert not turned[np.hypot(x, y) > np.hypot(length, width) + 0.004].any()
-    assert strokes.maps == 2  # the two ends, nothing between them to predict
-
-
 def test_strokes_make_the_presses_between_two_ends_of_a_straight_line_redundant():
     cloud = grid_cloud(0.0, step=0.004, half=0.16)
     model = RigidFootprint()
@@ -423,15 +388,18 @@ def test_strokes_make_the_presses_between_two_ends_of_a_straight_line_redundant(
     def at_threshold(probs):
         return (probs >= model.threshold).astype(float)
 
-    strokes = StrokePredictor(cloud, probabilities, at_threshold, trust=0.75, ends=dict(zip(zip(line, yaws), presses)))
+    strokes = StrokePredictor(cloud, probabilities, at_threshold)
+    sweep = strokes(line[0], 0.0, line[1], 0.0)
+    assert sweep.any() and not (sweep > 0)[np.abs(cloud.points[:, 1]) > 0.04].any()  # a band the sponge wide
+    coarse = StrokePredictor(cloud, probabilities, at_threshold, spacing=0.04)
+    coarse_sweep = coarse(line[0], 0.0, line[1], 0.0)
+    assert 0 < coarse.maps < strokes.maps  # fewer presses predicted along the same course
+    assert coarse_sweep.sum() < sweep.sum() and np.all(sweep[coarse_sweep > 0] > 0)  # the rigid band, less of it
     kept, total = prune_with_strokes(np.array(line), yaws, presses, strokes, 1.0, None)
     assert list(kept) == [0, 2]  # the stroke from end to end wipes the footprint between
-    unknown_ends = StrokePredictor(cloud, probabilities, at_threshold, trust=0.75)
-    assert list(prune_with_strokes(np.array(line), yaws, presses, unknown_ends, 1.0, None)[0]) == [0, 2]
-    assert unknown_ends.maps == strokes.maps + 3  # the ends' maps, given to ``strokes``, predicted once each
     before = presses.sum(axis=0) + sum(strokes(a, 0.0, b, 0.0) for a, b in zip(line[:-1], line[1:]))
     assert np.all(total[before >= 1] >= 1)  # nothing covered before is lost
-    # Where a stroke alone cannot cover a point (it is trusted at 0.3, the cover needs 0.9), nothing goes.
+    # Where a stroke alone cannot cover a point (it is trusted at 0.75, the cover needs 0.9), nothing goes.
     doubtful = StrokePredictor(cloud, probabilities, lambda p: -np.log1p(-np.minimum(p, 0.999)))
     kept, _ = prune_with_strokes(np.array(line), yaws, -np.log1p(-np.minimum(presses, 0.999)), doubtful,
                                  -np.log1p(-0.9), None)

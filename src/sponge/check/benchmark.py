@@ -53,7 +53,7 @@ class BenchmarkSpec:
         slide: Execute with the sponge sliding between waypoints (``execute(slide=True)``).
         reseat: Slide, and lift and press afresh at every waypoint slid into (``execute(reseat=True)``).
         strokes: Plan greedy/ilp for sliding (``PlanSettings.strokes``); implies ``slide``.
-        stroke_trust: ``PlanSettings.stroke_trust`` of those plans (None: its default).
+        stroke_trust: ``PlanSettings.stroke_trust`` of those plans.
         retries: Failed presses pressed again turned (``execute(retries=...)``).
         passes: Wipe in up to this many passes, each planned for what the earlier ones really missed
             (``check/passes.py``); 1: the plan executed open loop, as in the paper.
@@ -79,7 +79,7 @@ class BenchmarkSpec:
     local_model: str = "default"
     slide: bool = False
     strokes: bool = False
-    stroke_trust: float | None = None
+    stroke_trust: float = 0.3
     retries: int = 0
     passes: int = 1
     repair: bool = False
@@ -104,8 +104,7 @@ class BenchmarkSpec:
         PlanSettings(centres=self.centres, confidence=self.confidence, stroke_trust=self.stroke_trust)
 
     def key(self) -> dict:
-        """The settings a results file must share to be resumed (the strokes' trust only with strokes)."""
-        skipped = ("dishes", "placements", "planners", "models") + (() if self.strokes else ("stroke_trust",))
+        skipped = ("dishes", "placements", "planners", "models")
         return {k: list(v) if isinstance(v, tuple) else v  # as JSON gives them back
                 for k, v in dataclasses.asdict(self).items() if k not in skipped}
 
@@ -188,10 +187,7 @@ def run_benchmark(spec: BenchmarkSpec, out: str | Path, log=print, workers: int 
         except ValueError:
             raise InputError(f"{results_path} is not readable JSON; move it away to start over") from None
         # Settings added since a file was written take their defaults.
-        saved_spec = {**BenchmarkSpec().key(), **saved.get("spec", {})}
-        if not saved_spec.get("strokes"):
-            saved_spec.pop("stroke_trust", None)
-        if saved_spec != spec.key():
+        if {**BenchmarkSpec().key(), **saved.get("spec", {})} != spec.key():
             raise InputError(f"{results_path} was made with other settings; use another --out or delete it")
         rows = saved["rows"]
     done = {(r["dish"], r["placement"], r["model"], r["planner"]) for r in rows}

@@ -49,12 +49,13 @@ class PlanSettings:
         strokes: For greedy/ilp: the plan is for execution with the sponge sliding between presses
             (``execute --slide``): what the slides are predicted to wipe counts toward coverage, and
             presses that then add nothing are dropped (``plan/strokes.py``).
-        stroke_spacing: With ``strokes``: a slide's wipe is predicted from presses this many metres
-            apart along its course (and those at its ends), each carried along with the tool.
+        stroke_spacing: With ``strokes``: a slide's wipe is predicted as presses this many metres apart
+            along its course. Coarser is faster and keeps more presses (on the goal benchmark's
+            placements 2.25 / 3 cm against 1.5 cm: 0.64 / 0.34x the strokes' time, 15 / 25% more
+            presses; ``benchmarks/stroke_spacing.py``).
         stroke_trust: With ``strokes``: the share of the model's probability a slide's wipe counts with
-            (slides stop early now and then, and the model's errors repeat along one). None: 0.3 with
-            ``confidence`` (chosen by executing plans, BENCHMARKS.md), 0.75 at the model's threshold
-            (a stroke's point then counts where its probability reaches the threshold / 0.75).
+            (slides stop early now and then). At 0.9 or less, with ``confidence`` 0.9, no point is
+            covered by a stroke alone.
         out_of_reach: For greedy/ilp, when no candidate set reaches ``target``: "stop" (an error naming the
             best reachable coverage), "max" (every reachable point) or "scale" (``target`` of the
             reachable points).
@@ -73,7 +74,7 @@ class PlanSettings:
     fill_gaps: bool = True
     strokes: bool = False
     stroke_spacing: float = 0.045
-    stroke_trust: float | None = None
+    stroke_trust: float = 0.3
     out_of_reach: str = "stop"
     shorten: bool = True
 
@@ -90,8 +91,6 @@ class PlanSettings:
             raise InputError(f"--centres must be at least 1, got {self.centres}")
         if not 0.001 <= self.stroke_spacing <= 0.1:
             raise InputError(f"--stroke-spacing must be 0.001-0.1 m, got {self.stroke_spacing}")
-        if self.stroke_trust is None:
-            object.__setattr__(self, "stroke_trust", 0.75 if self.confidence is None else 0.3)
         if not 0 < self.stroke_trust <= 1:
             raise InputError(f"--stroke-trust must be a fraction in (0, 1], got {self.stroke_trust}")
 
@@ -247,8 +246,7 @@ def plan_coverage(cloud: PointCloud, model: ContactModel, settings: PlanSettings
     if settings.strokes:
         tic = time.perf_counter()
         strokes = StrokePredictor(cloud, probabilities, strengths, settings.stroke_spacing, settings.stroke_trust,
-                                  ends={(i, y): probs[row] for i, y, row in zip(indices, yaws, rows)},
-                                  reach=0.5 * float(np.hypot(*sponge.size[:2])) + 0.02)
+                                  ends={(i, y): probs[row] for i, y, row in zip(indices, yaws, rows)})
         needed = None if target_used is None else min(needed, int(covered.sum()))
         kept, total = prune_with_strokes(indices, yaws, matrix[rows], strokes, need, needed)
         indices, yaws, maps, covered = indices[kept], yaws[kept], maps[kept], reaches(total, need)

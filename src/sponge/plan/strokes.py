@@ -1,18 +1,14 @@
 """Strokes: count what the sponge wipes while it slides between presses, and drop the presses that then add nothing.
 
-A plan executed with ``sponge execute --slide`` (or ``--reseat``) keeps the sponge pressed from one
-waypoint to the next, along the course ``sim.slide.slide_course`` lays out (the shortest way over
-the surface, the yaw turning evenly, lifted over sharp bends). What it wipes on the way is predicted
-from the contact model's maps of the presses at the stroke's ends and of presses every ``spacing``
-metres between them, each map carried rigidly with the tool along the course halfway to the next
-press: a dragged sponge wipes the band between two static footprints, and a sponge turned in place
-the sector between two yaws. Presses every 1.5 cm without the carrying (before) found under half of
-what the physics' slides wipe beyond their ends' footprints and none of a turn in place (NOTES.md).
-
-A point counts toward coverage with the stroke's best probability there, scaled by ``trust``, where
-the stroke wipes it harder than either end's own press does (wiping a footprint again is not
-another chance at it): slides stop early now and then (the sheared sponge goes unstable and the
-robot lifts off), and the model's errors repeat along a slide.
+A plan executed with ``sponge execute --slide`` keeps the sponge pressed from one waypoint to the
+next, along the course ``sim.slide.slide_course`` lays out (the shortest way over the surface, the
+yaw turning evenly, lifted over sharp bends). What it touches on the way is predicted with the same
+contact model, as presses every ``spacing`` metres along that course, and a point swept by a stroke
+counts toward coverage with the strength of its most confident press along it, its probability
+scaled by ``trust``: a slide can stop early (the sheared sponge goes unstable and the robot lifts
+off: 16 of 43 slides of a 44-press plan on the built-in plate, most of them after part of the way),
+while where a slide holds, the predicted stroke contact is 0.8-1.0 precise and finds 0.6-0.85 of
+what the sponge really wipes (NOTES.md).
 
 Pruning then goes through the presses, those that cover fewest points alone first, and removes a
 press when the plan still covers the target without it and with the stroke that now joins its
@@ -33,33 +29,35 @@ from sponge.sim.slide import SurfaceGraph, slide_course, turning_gently
 class StrokePredictor:
     """Predicted strength per cloud point of the stroke from one press to the next (cached).
 
-    The course is followed every ``sweep_step`` metres (and ``sweep_turn_deg`` degrees of turn); each
-    of its samples between the ends takes the map of the press nearest along it (an end's, or one of
-    those predicted every ``spacing`` metres), carried into the tool frame there. A map is carried on
-    a grid over its tool frame (``_build_footprints``), so a sample reads it for every cloud point
-    within ``reach`` of the tool.
+    A stroke is predicted as the presses at its ends and presses every ``spacing`` metres between
+    them, each moved rigidly with the tool along the course, every ``sweep_step`` metres (and
+    ``sweep_turn_deg`` degrees of turn) to halfway to the next: what a dragged sponge wipes between
+    two static footprints, and what a sponge turned in place wipes (a stroke between two yaws at
+    one point). A moved map's value lands on the cloud point nearest to where it went (within
+    ``tolerance``); a point's probability is the best any of them gives it.
 
     Args:
         probabilities: (indices, yaws) -> (K, N) the contact model's probabilities.
         strengths: (K, N) probabilities -> strengths, the cover's unit.
-        ends: (index, yaw) -> (N,) probabilities of presses the strokes join, where they are known
-            already (the others are predicted when a stroke needs them).
-        reach: How far from the tool a map can reach (m): more than the sponge's half diagonal.
+        ends: (index, yaw) -> (N,) probabilities of the presses the strokes join, where they are known
+            already (the others are predicted when needed).
     """
 
-    def __init__(self, cloud: PointCloud, probabilities, strengths, spacing: float = 0.045, trust: float = 0.3,
+    def __init__(self, cloud: PointCloud, probabilities, strengths, spacing: float = 0.045, trust: float = 0.75,
                  ends: dict | None = None, sweep_step: float = 0.01, sweep_turn_deg: float = 10.0,
-                 reach: float = 0.09, z_tolerance: float = 0.01):
+                 reach: float = 0.09):
         self.cloud, self.probabilities, self.strengths, self.spacing = cloud, probabilities, strengths, spacing
         self.trust, self.sweep_step, self.sweep_turn_deg = trust, sweep_step, sweep_turn_deg
-        self.reach, self.z_tolerance = reach, z_tolerance
         self.graph = SurfaceGraph(cloud)
-        self._ends = {self._end_key(i, y): np.asarray(p) for (i, y), p in (ends or {}).items()}
         distance, _ = self.graph.tree.query(cloud.points, k=2)
-        self._cell = float(np.median(distance[:, 1]))  # the footprint grids' cells: the cloud's spacing
-        self._half = int(np.ceil(reach / self._cell))  # cells either side of the tool
+        self.z_tolerance = 0.01
+        self._ends = {self._end_key(i, y): np.asarray(p) for (i, y), p in (ends or {}).items()}
+        self._cell = float(np.median(distance[:, 1]))
         self._footprints: dict = {}  # (index, frame yaw) -> row of the grids, or None
         self._grids = self._heights = np.zeros((0, 0, 0))
+        # Footprint grids reach this many cells either side of the tool: the sponge's half diagonal and more.
+        self._reach = reach
+        self._half = int(np.ceil(reach / self._cell))
         self._cache: dict = {}
         self.maps = 0  # contact maps predicted so far
 
@@ -174,7 +172,7 @@ class StrokePredictor:
         if len(points):
             rotations, rows, grids = np.concatenate(rotations), np.concatenate(rows), np.concatenate(grids)
             # Cloud points within reach of each moved sample, in that sample's tool frame.
-            pairs = self.graph.tree.sparse_distance_matrix(cKDTree(points), self.reach,
+            pairs = self.graph.tree.sparse_distance_matrix(cKDTree(points), self._reach,
                                                            output_type="coo_matrix")
             cloud_index, sample = pairs.row, pairs.col
             local = np.einsum("pj,pji->pi", self.cloud.points[cloud_index] - points[sample], rotations[sample])
