@@ -468,7 +468,7 @@ SPONGE_SIZE_HELP = ("L,W,H: a sponge of this length, width and thickness in metr
 
 RESEAT_HELP = ("slide between waypoints, and at each one lift and press afresh (a slid-in sponge is sheared and "
                "touches less than the press the model predicted)")
-STROKE_TRUST_HELP = ("with --strokes: the share of the model's probability a slide's wipe counts with (default 0.3; "
+STROKE_TRUST_HELP = ("with --strokes: the share of the model's probability a slide's wipe counts with (default 0.75; "
                      "higher trusts the slides more, for fewer presses)")
 
 QUICK_BENCHMARK = dict(dishes=("plate",), placements=1, planners=("paper", "ilp"), models=("local", "rigid"),
@@ -635,9 +635,9 @@ def build_parser() -> argparse.ArgumentParser:
                     "(default: the model's threshold; higher = more presses, fewer missed points)")
     pl.add_argument("--strokes", action="store_true", help="plan for sliding between presses (execute slides): "
                     "what the slides wipe counts, presses that then add nothing are dropped")
-    pl.add_argument("--stroke-spacing", type=float, default=0.045, help="with --strokes: metres between the "
-                    "presses a slide's wipe is predicted from (default 0.045; each is swept along the course)")
-    pl.add_argument("--stroke-trust", type=float, default=0.3, help=STROKE_TRUST_HELP)
+    pl.add_argument("--stroke-spacing", type=float, default=0.015, help="with --strokes: metres between the "
+                    "presses a slide's wipe is predicted as (default 0.015; coarser plans faster, with more presses)")
+    pl.add_argument("--stroke-trust", type=float, default=0.75, help=STROKE_TRUST_HELP)
     pl.add_argument("--yaws", default="-45,0,45,90", help="candidate yaws in degrees (default -45,0,45,90)")
     pl.add_argument("--start", help="X,Y,Z: the tool's start position (m), where the tour begins")
     pl.add_argument("--time-limit", type=float, default=0.0, help="seconds of branch and bound for --planner ilp "
@@ -695,7 +695,7 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--slide", action="store_true", help="execute with the sponge sliding between waypoints")
     b.add_argument("--reseat", action="store_true", help=RESEAT_HELP)
     b.add_argument("--strokes", action="store_true", help="plan greedy/ilp for sliding between presses (implies --slide)")
-    b.add_argument("--stroke-trust", type=float, default=0.3, help=STROKE_TRUST_HELP)
+    b.add_argument("--stroke-trust", type=float, default=0.75, help=STROKE_TRUST_HELP)
     b.add_argument("--retries", type=int, default=0, choices=[0, 1, 2],
                    help="execution presses a failed waypoint again turned +45, then -45 degrees (default 0)")
     b.add_argument("--passes", type=int, default=1, choices=range(1, 6), metavar="1..5",

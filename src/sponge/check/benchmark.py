@@ -79,7 +79,7 @@ class BenchmarkSpec:
     local_model: str = "default"
     slide: bool = False
     strokes: bool = False
-    stroke_trust: float = 0.3
+    stroke_trust: float = 0.75
     retries: int = 0
     passes: int = 1
     repair: bool = False

@@ -73,8 +73,8 @@ class PlanSettings:
     confidence: float | None = None
     fill_gaps: bool = True
     strokes: bool = False
-    stroke_spacing: float = 0.045
-    stroke_trust: float = 0.3
+    stroke_spacing: float = 0.015
+    stroke_trust: float = 0.75
     out_of_reach: str = "stop"
     shorten: bool = True
 
@@ -245,8 +245,7 @@ def plan_coverage(cloud: PointCloud, model: ContactModel, settings: PlanSettings
         lower_bound, scored = max(relaxation.bound, cover.lower_bound or 0), len(candidates)
     if settings.strokes:
         tic = time.perf_counter()
-        strokes = StrokePredictor(cloud, probabilities, strengths, settings.stroke_spacing, settings.stroke_trust,
-                                  ends={(i, y): probs[row] for i, y, row in zip(indices, yaws, rows)})
+        strokes = StrokePredictor(cloud, probabilities, strengths, settings.stroke_spacing, settings.stroke_trust)
         needed = None if target_used is None else min(needed, int(covered.sum()))
         kept, total = prune_with_strokes(indices, yaws, matrix[rows], strokes, need, needed)
         indices, yaws, maps, covered = indices[kept], yaws[kept], maps[kept], reaches(total, need)
