@@ -206,6 +206,8 @@ def test_sliding_between_two_presses_wipes_the_band_between_them():
     (["--strokes", "--stroke-trust", "0"], "--stroke-trust must be"),
     (["--workers", "0"], "--workers must be at least 1"),
     (["--dishes", "teapot"], "unknown dish"),
+    (["--dishes", " , "], "--dishes names nothing"),
+    (["--models", ""], "--models names nothing"),
     (["--yaws", "0,nan"], "finite"),
 ])
 def test_benchmark_bad_input_is_one_line_and_exit_2(capsys, tmp_path, args, needle):

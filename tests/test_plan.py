@@ -470,6 +470,27 @@ def test_plan_refuses_bad_clouds(capsys, tmp_path):
     assert not (tmp_path / "o").exists()
 
 
+def test_corrupt_cloud_files_are_one_line_errors_without_the_readers_chatter(capfd, tmp_path):
+    # Open3D's PLY reader prints its parse errors from C (past Python's sys.stderr) and hands back
+    # what it read before them: a truncated file must not pass for a cloud of its first points.
+    header = "ply\nformat ascii 1.0\nelement vertex 100\nproperty float x\nproperty float y\nproperty float z\nend_header\n"
+    rows = "".join(f"{0.001 * i} {0.002 * i} 0\n" for i in range(99)) + "0.1 0.1"  # one value short
+    files = {"garbage.ply": "not a cloud\n", "truncated.ply": header + rows, "text.pcd": "# not a point cloud\n"}
+    for name, text in files.items():
+        (tmp_path / name).write_text(text)
+        code = main(["plan", "--cloud", str(tmp_path / name), "--segmented", "--out", str(tmp_path / "o"),
+                     "--model", "rigid"])
+        out, err = capfd.readouterr()
+        assert code == 2 and not out.strip(), (name, out)
+        assert len(err.strip().splitlines()) == 1 and "could not read cloud" in err, (name, err)
+    (tmp_path / "whole.ply").write_text(header + rows + " 0\n")  # the same file, complete, reads
+    from sponge.perception.cloud_io import read_points
+
+    points, normals = read_points(tmp_path / "whole.ply")
+    assert points.shape == (100, 3) and normals is None and not capfd.readouterr().err.strip()
+    assert not (tmp_path / "o").exists()
+
+
 def test_unreachable_target_names_the_best_reachable(capsys, tmp_path):
     # The soft sponge bridges the plate's crease between floor and rim: no press touches some of it.
     code = main(["plan", "--dish", "plate", "--centres", "48", "--out", str(tmp_path / "o")])

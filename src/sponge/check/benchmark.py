@@ -86,6 +86,11 @@ class BenchmarkSpec:
     reseat: bool = False
 
     def __post_init__(self):
+        for option, given, choices in (("--dishes", self.dishes, "built-in names and/or mesh files"),
+                                       ("--planners", self.planners, ", ".join(PLANNERS)),
+                                       ("--models", self.models, ", ".join(MODELS))):
+            if not given:
+                raise InputError(f"{option} names nothing to run; give one or more of {choices}, comma-separated")
         for p in self.planners:
             if p not in PLANNERS:
                 raise InputError(f"unknown planner {p!r} in --planners; use {', '.join(PLANNERS)}")

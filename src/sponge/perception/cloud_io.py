@@ -7,7 +7,11 @@ file are estimated as the camera does; all normals are oriented toward the camer
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
+import os
+import sys
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -37,14 +41,39 @@ def read_points(path: str | Path) -> tuple[np.ndarray, np.ndarray | None]:
             return data[:, :3], (data[:, 3:] if data.shape[1] == 6 else None)
         import open3d as o3d
 
-        cloud = o3d.io.read_point_cloud(str(path))
+        # Its own warnings (on stdout) repeat the reader's error less precisely: silenced.
+        with _c_stderr_captured() as messages, o3d.utility.VerbosityContextManager(o3d.utility.VerbosityLevel.Error):
+            cloud = o3d.io.read_point_cloud(str(path))
         points = np.asarray(cloud.points, dtype=float)
+        # Open3D's PLY reader prints its parse errors and returns what it read so far (nothing, or
+        # the points before a truncation): either way the file is not the cloud it claims to be.
+        if messages() or (len(points) == 0 and path.stat().st_size > 0):
+            reason = messages()[0] if messages() else "no points in it"
+            raise InputError(f"could not read cloud {str(path)!r} ({reason}); is it a complete {suffix[1:].upper()} file?")
         normals = np.asarray(cloud.normals, dtype=float) if cloud.has_normals() else None
         return points, normals
     except InputError:
         raise
     except Exception as exc:  # numpy and Open3D raise many types for bad files
         raise InputError(f"could not read cloud {str(path)!r}: {exc}".splitlines()[0]) from None
+
+
+@contextlib.contextmanager
+def _c_stderr_captured():
+    """Collect what C code writes to the process's stderr meanwhile (Open3D's file readers print
+    their errors there, past Python); yields a function returning its non-empty lines."""
+    lines: list[str] = []
+    sys.stderr.flush()
+    saved = os.dup(2)
+    with tempfile.TemporaryFile(mode="w+b") as sink:
+        os.dup2(sink.fileno(), 2)
+        try:
+            yield lambda: lines
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+            sink.seek(0)
+            lines += [line.strip() for line in sink.read().decode(errors="replace").splitlines() if line.strip()]
 
 
 def cloud_from_points(points: np.ndarray, normals: np.ndarray | None = None, camera_position=None,
