@@ -129,7 +129,7 @@ def test_partial_target_and_unreachable_target():
 
 def test_out_of_reach_target_stops_or_falls_back_to_max_or_its_share_of_the_reachable():
     sets = _matrix([range(0, 50), range(50, 80)], 100)  # 80 of 100 points reachable
-    with pytest.raises(InputError, match="best reachable is 0.8000.*--out-of-reach scale"):
+    with pytest.raises(InputError, match=r"best reachable is 0.8000.*--out-of-reach scale \(90% of the reachable points\)"):
         check_reachable(sets, 0.9)
     assert check_reachable(sets, 0.9, out_of_reach="max") == 80
     assert check_reachable(sets, 0.9, out_of_reach="scale") == 72  # 0.9 of the 80

@@ -91,7 +91,7 @@ def check_reachable(matrix: np.ndarray, target: float | None, need: float = 1.0,
             f"no set of candidate presses reaches coverage {target:g}: the best reachable is "
             f"{in_reach / n_points:.4f} ({n_points - in_reach} points no candidates cover); "
             f"use --target {math.floor(in_reach / n_points * 1000) / 1000:g}, --target max (every reachable "
-            f"point), --out-of-reach scale ({target:g} of the reachable points) or more candidates (--centres)")
+            f"point), --out-of-reach scale ({target * 100:g}% of the reachable points) or more candidates (--centres)")
     return needed
 
 
