@@ -1,5 +1,6 @@
 import itertools
 import json
+import os
 import subprocess
 import sys
 
@@ -484,11 +485,15 @@ def test_corrupt_cloud_files_are_one_line_errors_without_the_readers_chatter(cap
         assert code == 2 and not out.strip(), (name, out)
         assert len(err.strip().splitlines()) == 1 and "could not read cloud" in err, (name, err)
     (tmp_path / "whole.ply").write_text(header + rows + " 0\n")  # the same file, complete, reads
-    from sponge.perception.cloud_io import read_points
+    from sponge.perception.cloud_io import _c_stderr_captured, read_points
 
     points, normals = read_points(tmp_path / "whole.ply")
     assert points.shape == (100, 3) and normals is None and not capfd.readouterr().err.strip()
     assert not (tmp_path / "o").exists()
+    with _c_stderr_captured() as messages:  # what C writes to the descriptor meanwhile, and only then
+        os.write(2, b"from C\n")
+    os.write(2, b"after\n")
+    assert messages() == ["from C"] and capfd.readouterr().err == "after\n"
 
 
 def test_unreachable_target_names_the_best_reachable(capsys, tmp_path):

@@ -45,11 +45,14 @@ def read_points(path: str | Path) -> tuple[np.ndarray, np.ndarray | None]:
         with _c_stderr_captured() as messages, o3d.utility.VerbosityContextManager(o3d.utility.VerbosityLevel.Error):
             cloud = o3d.io.read_point_cloud(str(path))
         points = np.asarray(cloud.points, dtype=float)
-        # Open3D's PLY reader prints its parse errors and returns what it read so far (nothing, or
-        # the points before a truncation): either way the file is not the cloud it claims to be.
-        if messages() or (len(points) == 0 and path.stat().st_size > 0):
-            reason = messages()[0] if messages() else "no points in it"
+        # Open3D's PLY reader (RPly) prints its parse errors and returns what it read so far (nothing,
+        # or the points before a truncation): either way the file is not the cloud it claims to be.
+        errors = [line for line in messages() if line.startswith("RPly")]
+        if errors or (len(points) == 0 and path.stat().st_size > 0):
+            reason = errors[0] if errors else "no points in it"
             raise InputError(f"could not read cloud {str(path)!r} ({reason}); is it a complete {suffix[1:].upper()} file?")
+        for line in messages():  # anything else that came meanwhile is not ours to swallow
+            print(line, file=sys.stderr)
         normals = np.asarray(cloud.normals, dtype=float) if cloud.has_normals() else None
         return points, normals
     except InputError:
