@@ -1,25 +1,30 @@
 """How far the plan's set cover is from the best cover of its candidates, and what can be proven.
 
-Usage: python benchmarks/cover_gap.py [--dish bowl] [--target 0.98] [--seconds 600] [--integral-points]
+Usage: python benchmarks/cover_gap.py [--dish bowl|MESH [--up-axis z]] [--target 0.98] [--seconds 600]
+                                      [--integral-points]
 
-Builds the planner's candidates and coverage matrix for a built-in dish (bundled model at its
-threshold), then prints the LP bound, the cover the ILP planner picks (``ilp_cover`` with the
-planner's default branch-and-bound time, 0 s: the smaller of greedy's and the LP rounding's), and what
-HiGHS reaches with ``--seconds``: its best cover and its proven lower (dual) bound. Where the dual
-bound exceeds 1.05 x the LP bound, no cover is within 5% of the LP bound.
+Builds the planner's candidates and coverage matrix for a built-in dish or a mesh file, on the
+cloud ``sponge plan`` sees (bundled model at its threshold), then prints the LP bound, the cover the
+ILP planner picks (``ilp_cover`` with the planner's default branch-and-bound time, 0 s: the smaller
+of greedy's and the LP rounding's), and what HiGHS reaches with ``--seconds``: its best cover and
+its proven lower (dual) bound. Where the dual bound exceeds 1.05 x the LP bound, no cover is within
+5% of the LP bound.
 """
 
 from __future__ import annotations
 
 import argparse
+import sys
 import time
 
 import numpy as np
 from scipy import optimize
 
-from sponge.geometry.dishes import make_dish
+from sponge.exceptions import InputError
+from sponge.geometry.mesh_io import resolve_dish
 from sponge.model.nets import load_model
-from sponge.perception.camera import capture
+from sponge.perception.camera import look
+from sponge.perception.density import at_density
 from sponge.plan.candidates import make_candidates
 from sponge.plan.cover import cover_program, ilp_cover, lp_relaxation
 from sponge.plan.planner import PlanSettings
@@ -29,13 +34,19 @@ from sponge.sim.sponge_body import SpongeSpec
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--dish", default="bowl")
+    parser.add_argument("--dish", default="bowl", help="a built-in dish's name or a mesh file")
+    parser.add_argument("--up-axis", default="z", choices=["x", "y", "z"], help="the mesh file's up axis")
     parser.add_argument("--target", type=float, default=0.98)
     parser.add_argument("--seconds", type=float, default=600.0, help="HiGHS time limit")
     parser.add_argument("--integral-points", action="store_true", help="declare the point variables integral too")
     args = parser.parse_args()
-    cloud = capture(make_dish(args.dish))
     model = load_model("default")
+    try:
+        dish = resolve_dish(args.dish, args.up_axis)
+    except InputError as error:
+        print(f"cover_gap.py: {error}", file=sys.stderr)
+        sys.exit(2)
+    cloud = at_density(look(dish).cloud, 2048, model.spacing_range)
     settings = PlanSettings()
     candidates = make_candidates(cloud, settings.centres, settings.yaws_deg, SpongeSpec(), PressSpec(), settings.seed)
     matrix = (model.predict(cloud, candidates.indices, candidates.yaws) >= model.threshold).astype(float)
