@@ -268,7 +268,8 @@ def cmd_plan(args) -> int:
                             yaws_deg=_yaws(args.yaws), seed=args.seed,
                             time_limit=_not_negative(args.time_limit, "--time-limit", "seconds"),
                             confidence=args.confidence, strokes=args.strokes, stroke_spacing=args.stroke_spacing,
-                            stroke_trust=args.stroke_trust, out_of_reach=args.out_of_reach)
+                            stroke_trust=args.stroke_trust, out_of_reach=args.out_of_reach,
+                            cover_search=args.cover_search)
     press = PressSpec(force=_positive(args.force, "--force", "newtons"))
     start = _floats(args.start, 3, "--start") if args.start else None
     model = resolve_model(args.model)
@@ -471,6 +472,9 @@ RESEAT_HELP = ("slide between waypoints, and at each one lift and press afresh (
 STROKE_TRUST_HELP = ("with --strokes: the share of the model's probability a slide's wipe counts with (default 0.75; "
                      "higher trusts the slides more, for fewer presses)")
 
+COVER_SEARCH_HELP = ("with --planner ilp: steps of a search for a smaller cover after the LP's rounding (default 0: "
+                     "none; 100 took 0-4 presses off the goal dishes' plans for ~0.25 s)")
+
 QUICK_BENCHMARK = dict(dishes=("plate",), placements=1, planners=("paper", "ilp"), models=("local", "rigid"),
                        target=0.6, centres=32, points=1024, n_sets=4)
 
@@ -488,7 +492,8 @@ def cmd_benchmark(args) -> int:
                              planners=names(args.planners), models=names(args.models), target=_target(args.target),
                              centres=args.centres, seed=args.seed, paper_model=args.paper_model,
                              local_model=args.local_model, confidence=args.confidence, slide=args.slide, strokes=args.strokes,
-                             stroke_trust=args.stroke_trust, out_of_reach=args.out_of_reach, retries=args.retries,
+                             stroke_trust=args.stroke_trust, cover_search=args.cover_search,
+                             out_of_reach=args.out_of_reach, retries=args.retries,
                              passes=args.passes, repair=args.repair, reseat=args.reseat, yaws_deg=_yaws(args.yaws))
     rows = run_benchmark(spec, args.out, log=(lambda text: None) if args.json else print, workers=args.workers)
     outputs = save_outputs(rows, args.out)
@@ -640,6 +645,7 @@ def build_parser() -> argparse.ArgumentParser:
     pl.add_argument("--stroke-trust", type=float, default=0.75, help=STROKE_TRUST_HELP)
     pl.add_argument("--yaws", default="-45,0,45,90", help="candidate yaws in degrees (default -45,0,45,90)")
     pl.add_argument("--start", help="X,Y,Z: the tool's start position (m), where the tour begins")
+    pl.add_argument("--cover-search", type=int, default=0, help=COVER_SEARCH_HELP)
     pl.add_argument("--time-limit", type=float, default=0.0, help="seconds of branch and bound for --planner ilp "
                     "beside the LP rounding (default 0: none; in 0.3 s it never beat the rounding on the built-in "
                     "and YCB dishes)")
@@ -696,6 +702,7 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--reseat", action="store_true", help=RESEAT_HELP)
     b.add_argument("--strokes", action="store_true", help="plan greedy/ilp for sliding between presses (implies --slide)")
     b.add_argument("--stroke-trust", type=float, default=0.75, help=STROKE_TRUST_HELP)
+    b.add_argument("--cover-search", type=int, default=0, help=COVER_SEARCH_HELP)
     b.add_argument("--retries", type=int, default=0, choices=[0, 1, 2],
                    help="execution presses a failed waypoint again turned +45, then -45 degrees (default 0)")
     b.add_argument("--passes", type=int, default=1, choices=range(1, 6), metavar="1..5",

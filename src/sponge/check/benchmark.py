@@ -54,6 +54,7 @@ class BenchmarkSpec:
         reseat: Slide, and lift and press afresh at every waypoint slid into (``execute(reseat=True)``).
         strokes: Plan greedy/ilp for sliding (``PlanSettings.strokes``); implies ``slide``.
         stroke_trust: ``PlanSettings.stroke_trust`` of those plans.
+        cover_search: ``PlanSettings.cover_search`` of the ILP plans.
         retries: Failed presses pressed again turned (``execute(retries=...)``).
         passes: Wipe in up to this many passes, each planned for what the earlier ones really missed
             (``check/passes.py``); 1: the plan executed open loop, as in the paper.
@@ -80,6 +81,7 @@ class BenchmarkSpec:
     slide: bool = False
     strokes: bool = False
     stroke_trust: float = 0.75
+    cover_search: int = 0
     retries: int = 0
     passes: int = 1
     repair: bool = False
@@ -106,7 +108,8 @@ class BenchmarkSpec:
         if self.placements < 1:
             raise InputError(f"--placements must be at least 1, got {self.placements}")
         # The plans' settings, refused here rather than in a worker after the first executions.
-        PlanSettings(centres=self.centres, confidence=self.confidence, stroke_trust=self.stroke_trust)
+        PlanSettings(centres=self.centres, confidence=self.confidence, stroke_trust=self.stroke_trust,
+                     cover_search=self.cover_search)
 
     def key(self) -> dict:
         skipped = ("dishes", "placements", "planners", "models")
@@ -233,7 +236,7 @@ def _run_placement(spec: BenchmarkSpec, dish_name: str, base: Dish, k: int, todo
                                 confidence=None if model_name in ("rigid", "oracle") else spec.confidence,
                                 fill_gaps=model_name != "oracle",
                                 strokes=spec.strokes and planner != "paper" and model_name != "oracle",
-                                stroke_trust=spec.stroke_trust,
+                                stroke_trust=spec.stroke_trust, cover_search=spec.cover_search,
                                 out_of_reach=spec.out_of_reach)
         plan = plan_coverage(cloud, model, settings, sponge=sponge)
         wiped = wipe_in_passes(dish, cloud, plan.indices, plan.yaws, replanner(cloud, model, settings, sponge),

@@ -217,6 +217,36 @@ def rounded_cover(matrix: np.ndarray, relaxation: Relaxation, target: float | No
                  time.perf_counter() - began)
 
 
+def searched_cover(matrix: np.ndarray, rows, target: float | None = 1.0, need: float = 1.0, steps: int = 100,
+                   seed: int = 0, weight=None) -> np.ndarray:
+    """A cover no larger than ``rows`` (a cover of ``target``), found by ruin and recreate.
+
+    Each step drops 2-4 of the cover's rows, those sharing the most points with one of its rows drawn
+    at random (itself included), completes the rest greedily (by gain, or on a coin toss by gain times
+    ``weight``: the LP's values) and removes the rows the others make redundant, in random order. The
+    result replaces the cover when it is no larger, so the search walks among covers of one size
+    until it finds a smaller one; ``rows`` themselves come back where it finds none. Seeded: the
+    same matrix, rows and seed give the same cover.
+    """
+    needed = check_reachable(matrix, target, need)
+    strength = np.asarray(matrix, dtype=float)
+    columns = _Columns(strength)
+    touches = sparse.csc_matrix((np.ones_like(columns.values), columns.row, columns.starts),
+                                shape=columns.shape).tocsr()
+    rng = np.random.default_rng(seed)
+    current = np.asarray(rows, dtype=int)
+    for _ in range(steps if len(current) > 1 else 0):
+        shared = (touches[current] @ touches[current[rng.integers(len(current))]].T).toarray().ravel()
+        kept = np.delete(current, np.argsort(-shared, kind="stable")[:rng.integers(2, 5)])
+        scale = weight if weight is not None and rng.random() < 0.5 else None
+        tried = _completed(strength, kept.tolist(), needed, need, weight=scale, columns=columns)
+        tried = _without_redundant(strength, tried, needed, need, rng.permutation(len(tried)))
+        if len(tried) <= len(current):
+            current = tried
+    # A cover of the same size is no better, and the one given may already be the tour-friendlier.
+    return current if len(current) < len(rows) else np.asarray(rows, dtype=int)
+
+
 def _completed(strength: np.ndarray, rows: list[int], needed: int, need: float, weight=None,
                columns: "_Columns | None" = None) -> list[int]:
     """``rows``, then the largest marginal coverage (times ``weight``, per row) first until ``needed``
@@ -308,7 +338,12 @@ def _without_redundant(strength: np.ndarray, rows, needed: int, need: float, ord
     rows = np.asarray(rows, dtype=int)
     keep = np.ones(len(rows), dtype=bool)
     have = strength[rows].sum(axis=0)
+    # Coverage only falls as rows go, so a row the others cannot do without now stays needed: only
+    # the rest are tried, in order (one product instead of a pass per row).
+    spare = reaches(have - strength[rows], need).sum(axis=1) >= needed
     for k in order:
+        if not spare[k]:
+            continue
         without = have - strength[rows[k]]
         if keep.sum() > 1 and reaches(without, need).sum() >= needed:
             keep[k], have = False, without

@@ -14,7 +14,7 @@ from sponge.perception.camera import PointCloud
 from sponge.plan.candidates import DEFAULT_YAWS_DEG, Candidates, candidates_at, fits, make_candidates, spread_out
 from sponge.plan.cover import (OUT_OF_REACH, Cover, check_reachable, cover_program, covered_by, fewest,
                                greedy_cover, ilp_cover, lp_relaxation, needed_points, random_covers, reachable,
-                               reaches, rounded_cover)
+                               reaches, rounded_cover, searched_cover)
 from sponge.plan.shorten import shorten_tour
 from sponge.plan.strokes import StrokePredictor, prune_with_strokes
 from sponge.plan.tour import order_twins, path_length, shortest_tour, two_opt
@@ -61,6 +61,8 @@ class PlanSettings:
             reachable points).
         shorten: For greedy/ilp: drop redundant presses and swap presses for nearer ones that keep
             the target covered, for a shorter tour (``plan/shorten.py``); off: the solver's cover as is.
+        cover_search: For ilp: steps of a ruin-and-recreate search for a smaller cover after the LP's
+            rounding (``plan.cover.searched_cover``; ~2-3 ms a step). 0: none.
     """
 
     planner: str = "ilp"
@@ -77,6 +79,7 @@ class PlanSettings:
     stroke_trust: float = 0.75
     out_of_reach: str = "stop"
     shorten: bool = True
+    cover_search: int = 0
 
     def __post_init__(self):
         if self.confidence is not None and not 0 < self.confidence < 1:
@@ -91,6 +94,8 @@ class PlanSettings:
             raise InputError(f"--centres must be at least 1, got {self.centres}")
         if not 0.001 <= self.stroke_spacing <= 0.1:
             raise InputError(f"--stroke-spacing must be 0.001-0.1 m, got {self.stroke_spacing}")
+        if self.cover_search < 0:
+            raise InputError(f"--cover-search must be 0 or more steps, got {self.cover_search}")
         if not 0 < self.stroke_trust <= 1:
             raise InputError(f"--stroke-trust must be a fraction in (0, 1], got {self.stroke_trust}")
 
@@ -233,6 +238,9 @@ def plan_coverage(cloud: PointCloud, model: ContactModel, settings: PlanSettings
                             if settings.planner == "ilp" else greedy_cover(matrix, target_used, need))
             (relaxation, rounded), timings["bound"] = relaxed.result()
         rows = cover.rows if rounded is None else fewest([cover.rows, rounded.rows])
+        if settings.planner == "ilp" and settings.cover_search:
+            rows = searched_cover(matrix, rows, target_used, need, settings.cover_search, settings.seed,
+                                  weight=relaxation.x + 1e-3)
         timings["cover"] = time.perf_counter() - tic_cover
         tic = time.perf_counter()  # the tour: rows come back in visiting order
         positions = cloud.points[candidates.indices]
