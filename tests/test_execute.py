@@ -204,6 +204,7 @@ def test_sliding_between_two_presses_wipes_the_band_between_them():
     (["--placements", "0"], "at least 1"),
     (["--confidence", "1.5"], "--confidence must be"),
     (["--strokes", "--stroke-trust", "0"], "--stroke-trust must be"),
+    (["--cover-search", "-5"], "--cover-search must be"),
     (["--workers", "0"], "--workers must be at least 1"),
     (["--dishes", "teapot"], "unknown dish"),
     (["--dishes", " , "], "--dishes names nothing"),

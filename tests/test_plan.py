@@ -17,7 +17,7 @@ from sponge.perception.camera import capture
 from sponge.perception.cloud_io import cloud_from_points, view_from_points
 from sponge.plan.candidates import candidates_at, fits
 from sponge.plan.cover import (check_reachable, cover_program, covered_by, greedy_cover, ilp_cover,
-                               lp_relaxation, needed_points, random_covers, rounded_cover)
+                               lp_relaxation, needed_points, random_covers, rounded_cover, searched_cover)
 from sponge.plan.plan_file import cloud_from_record, plan_record, read_plan, write_json
 from sponge.plan.planner import PlanSettings, plan_coverage
 from sponge.plan.shorten import shorten_tour
@@ -78,6 +78,30 @@ def test_rounding_the_lp_solution_finds_what_greedy_misses_and_keeps_no_redundan
         for k in range(len(rows)):  # no press can go
             assert covered_by(matrix, np.delete(rows, k), need).sum() < needed
         assert len(ilp_cover(matrix, target, 0.0, need).rows) <= min(len(rows), len(greedy_cover(matrix, target, need).rows))
+
+
+def test_cover_search_finds_the_cover_greedy_misses_and_never_returns_a_worse_one():
+    greedy = greedy_cover(GREEDY_TRAP).rows
+    assert len(greedy) == 3
+    # Recompleted by gain alone the trap's rows come back as greedy's; weighted by the LP's values
+    # (which pick the two rows) the search finds the optimum.
+    assert len(searched_cover(GREEDY_TRAP, greedy, steps=50)) == 3
+    weight = lp_relaxation(GREEDY_TRAP).x + 1e-3
+    assert sorted(searched_cover(GREEDY_TRAP, greedy, steps=50, weight=weight).tolist()) == [0, 1]
+    assert np.array_equal(searched_cover(GREEDY_TRAP, [1, 0], weight=weight), [1, 0])  # optimal: as given
+    rng = np.random.default_rng(11)
+    hits = rng.random((80, 300)) < 0.06
+    strengths = np.where(hits, rng.uniform(0.3, 2.5, hits.shape), 0.0)
+    for target, need, matrix in [(1.0, 1.0, hits.astype(float)), (0.9, 1.0, hits.astype(float)),
+                                 (0.95, 1.5, strengths)]:
+        matrix[0, ~covered_by(matrix, np.arange(80), need)] = need  # every point reachable
+        needed = needed_points(target, 300)
+        start = greedy_cover(matrix, target, need).rows
+        found = searched_cover(matrix, start, target, need, steps=200, seed=4)
+        assert covered_by(matrix, found, need).sum() >= needed
+        assert len(set(found.tolist())) == len(found) <= len(start)
+        assert np.array_equal(found, searched_cover(matrix, start, target, need, steps=200, seed=4))  # seeded
+    assert len(found) < len(start)  # the strengths' greedy cover has slack the search finds
 
 
 def _sparse_strengths(rng, shape, density):
@@ -296,6 +320,14 @@ def test_plans_cover_the_target_and_ilp_needs_no_more_presses_than_greedy(plate_
     assert plans["paper"].lower_bound is None
 
 
+def test_cover_search_plans_no_more_presses_and_keeps_the_target(plate_cloud):
+    model = RigidFootprint()
+    plain, searched = (plan_coverage(plate_cloud, model, PlanSettings(centres=64, target=0.97, cover_search=steps))
+                       for steps in (0, 100))
+    assert searched.coverage >= 0.97 and len(searched) <= len(plain)
+    assert searched.lower_bound == plain.lower_bound <= len(searched)
+
+
 def test_paper_planner_keeps_its_smallest_random_cover():
     # Point k of a line is covered by presses at k-1, k, k+1: every cover needs at least n/3 presses.
     n = 30
@@ -444,6 +476,8 @@ def test_surface_paths_are_short_even_and_the_same_from_the_cache():
         (["--dish", "bowl", "--strokes", "--stroke-spacing", "nan"], "--stroke-spacing must be"),
         (["--dish", "bowl", "--strokes", "--stroke-trust", "1.5"], "--stroke-trust must be"),
         (["--dish", "bowl", "--strokes", "--stroke-trust", "nan"], "--stroke-trust must be"),
+        (["--dish", "bowl", "--cover-search", "-1"], "--cover-search must be"),
+        (["--dish", "bowl", "--cover-search", "many"], "--cover-search"),
     ],
 )
 def test_plan_bad_input_is_one_line_and_exit_2(capsys, tmp_path, args, needle):
