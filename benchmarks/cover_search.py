@@ -7,8 +7,8 @@ Each dish is seen by the built-in camera at the model's density (as `sponge plan
 planned with the ILP planner at the goal benchmark's settings (`--confidence 0.9 --target 0.975
 --out-of-reach scale`; `--threshold`: at the model's threshold, target 0.98, `--out-of-reach max`)
 once per search budget. Prints presses, predicted coverage, path and the cover's and the plan's time
-(the cover's includes the search). ``--unseen`` adds the dishes of ``unseen_dishes.py`` (written to
-the cache folder by ``benchmarks/unseen_dishes.py``).
+(the cover's includes the search). ``--unseen`` adds the dishes of ``unseen_dishes.py``, from their
+files in the cache folder (written where missing).
 """
 
 from __future__ import annotations
@@ -19,8 +19,9 @@ import os
 import sys
 from pathlib import Path
 
+from unseen_dishes import unseen_mesh_files
+
 from sponge.exceptions import InputError
-from sponge.geometry.convex import cache_dir
 from sponge.geometry.mesh_io import load_dish, resolve_dish
 from sponge.model.nets import load_model
 from sponge.perception.camera import look
@@ -28,7 +29,6 @@ from sponge.perception.density import at_density
 from sponge.plan.planner import PlanSettings, plan_coverage
 
 SHARED = Path(os.environ.get("SPONGE_OBJECTS", Path(__file__).resolve().parents[2] / "shared" / "objects"))
-UNSEEN = ("wok", "soup_plate", "divided_plate", "oval_platter")
 
 
 def main():
@@ -51,7 +51,7 @@ def main():
         if args.ycb:
             dishes += [load_dish(SHARED / f"{n}_ycb.obj", up_axis="y") for n in ("bowl", "plate")]
         if args.unseen:
-            dishes += [load_dish(cache_dir() / "unseen_dishes" / f"{n}.obj", up_axis="z") for n in UNSEEN]
+            dishes += [load_dish(path, up_axis="z") for path in unseen_mesh_files()]
         settings = [PlanSettings(target=0.98, out_of_reach="max", cover_search=b) if args.threshold else
                     PlanSettings(confidence=0.9, target=0.975, out_of_reach="scale", cover_search=b) for b in budgets]
     except InputError as error:

@@ -60,6 +60,11 @@ def unseen_meshes() -> dict[str, trimesh.Trimesh]:
     }
 
 
+def unseen_mesh_files() -> list[Path]:
+    """The four dishes as OBJ files (Z up) in the cache folder, written where missing or changed."""
+    return [write_obj(mesh, cache_dir() / "unseen_dishes" / f"{name}.obj") for name, mesh in unseen_meshes().items()]
+
+
 def _complete(dataset, entries, presses: int) -> bool:
     """Whether ``dataset`` holds ``presses`` converged presses of every dish already (then nothing is simulated)."""
     dishes = dataset.dishes
@@ -74,7 +79,7 @@ def main():
     parser.add_argument("--model", default="default", help="local model folder (default: bundled)")
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
-    paths = [write_obj(mesh, cache_dir() / "unseen_dishes" / f"{name}.obj") for name, mesh in unseen_meshes().items()]
+    paths = unseen_mesh_files()
     print("meshes (Z up): " + ",".join(str(p) for p in paths), flush=True)
     data = Path(args.data)
     entries = parse_dish_spec(",".join(str(p) for p in paths), args.seed, TRAIN, "z")
