@@ -15,6 +15,7 @@ from sponge.model.measured import MeasuredWhereKnown
 from sponge.model.rigid import RigidFootprint
 from sponge.perception.camera import capture
 from sponge.perception.cloud_io import cloud_from_points, view_from_points
+from sponge.plan import cover as cover_module
 from sponge.plan.candidates import candidates_at, fits
 from sponge.plan.cover import (check_reachable, cover_program, covered_by, greedy_cover, ilp_cover,
                                lp_relaxation, needed_points, random_covers, rounded_cover, searched_cover)
@@ -80,7 +81,7 @@ def test_rounding_the_lp_solution_finds_what_greedy_misses_and_keeps_no_redundan
         assert len(ilp_cover(matrix, target, 0.0, need).rows) <= min(len(rows), len(greedy_cover(matrix, target, need).rows))
 
 
-def test_cover_search_finds_the_cover_greedy_misses_and_never_returns_a_worse_one():
+def test_cover_search_finds_the_cover_greedy_misses_and_never_returns_a_worse_one(monkeypatch):
     greedy = greedy_cover(GREEDY_TRAP).rows
     assert len(greedy) == 3
     # Recompleted by gain alone the trap's rows come back as greedy's; weighted by the LP's values
@@ -89,6 +90,14 @@ def test_cover_search_finds_the_cover_greedy_misses_and_never_returns_a_worse_on
     weight = lp_relaxation(GREEDY_TRAP).x + 1e-3
     assert sorted(searched_cover(GREEDY_TRAP, greedy, steps=50, weight=weight).tolist()) == [0, 1]
     assert np.array_equal(searched_cover(GREEDY_TRAP, [1, 0], weight=weight), [1, 0])  # optimal: as given
+    steps = []  # at the LP's bound the search stops: nothing smaller exists
+    completed = cover_module._completed
+    monkeypatch.setattr(cover_module, "_completed", lambda *a, **k: steps.append(1) or completed(*a, **k))
+    assert sorted(searched_cover(GREEDY_TRAP, greedy, steps=50, weight=weight, lower_bound=2).tolist()) == [0, 1]
+    assert 1 <= len(steps) < 50
+    steps.clear()
+    assert searched_cover(GREEDY_TRAP, [1, 0], steps=50, lower_bound=2).tolist() == [1, 0] and not steps
+    monkeypatch.undo()
     rng = np.random.default_rng(11)
     hits = rng.random((80, 300)) < 0.06
     strengths = np.where(hits, rng.uniform(0.3, 2.5, hits.shape), 0.0)

@@ -218,31 +218,35 @@ def rounded_cover(matrix: np.ndarray, relaxation: Relaxation, target: float | No
 
 
 def searched_cover(matrix: np.ndarray, rows, target: float | None = 1.0, need: float = 1.0, steps: int = 100,
-                   seed: int = 0, weight=None) -> np.ndarray:
+                   seed: int = 0, weight=None, lower_bound: int = 1) -> np.ndarray:
     """A cover no larger than ``rows`` (a cover of ``target``), found by ruin and recreate.
 
     Each step drops 2-4 of the cover's rows, those sharing the most points with one of its rows drawn
     at random (itself included), completes the rest greedily (by gain, or on a coin toss by gain times
     ``weight``: the LP's values) and removes the rows the others make redundant, in random order. The
     result replaces the cover when it is no larger, so the search walks among covers of one size
-    until it finds a smaller one; ``rows`` themselves come back where it finds none. Seeded: the
-    same matrix, rows and seed give the same cover.
+    until it finds a smaller one; ``rows`` themselves come back where it finds none. It stops early at
+    ``lower_bound`` presses (the LP's bound: nothing smaller exists). Seeded: the same matrix, rows
+    and seed give the same cover.
     """
     needed = check_reachable(matrix, target, need)
     strength = np.asarray(matrix, dtype=float)
     columns = _Columns(strength)
-    touches = sparse.csc_matrix((np.ones_like(columns.values), columns.row, columns.starts),
-                                shape=columns.shape).tocsr()
     rng = np.random.default_rng(seed)
     current = np.asarray(rows, dtype=int)
-    for _ in range(steps if len(current) > 1 else 0):
-        shared = (touches[current] @ touches[current[rng.integers(len(current))]].T).toarray().ravel()
+    for _ in range(steps if len(current) > max(1, lower_bound) else 0):
+        # The points one row touches, counted in each row of the cover (sparse slices cost a third of
+        # a step on a 512 x 2048 matrix; this, a gather of a few thousand entries).
+        points = np.flatnonzero(strength[current[rng.integers(len(current))]] > 0)
+        shared = (strength[np.ix_(current, points)] > 0).sum(axis=1)
         kept = np.delete(current, np.argsort(-shared, kind="stable")[:rng.integers(2, 5)])
         scale = weight if weight is not None and rng.random() < 0.5 else None
         tried = _completed(strength, kept.tolist(), needed, need, weight=scale, columns=columns)
         tried = _without_redundant(strength, tried, needed, need, rng.permutation(len(tried)))
         if len(tried) <= len(current):
             current = tried
+        if len(current) <= lower_bound:
+            break
     # A cover of the same size is no better, and the one given may already be the tour-friendlier.
     return current if len(current) < len(rows) else np.asarray(rows, dtype=int)
 

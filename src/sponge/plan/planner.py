@@ -62,7 +62,7 @@ class PlanSettings:
         shorten: For greedy/ilp: drop redundant presses and swap presses for nearer ones that keep
             the target covered, for a shorter tour (``plan/shorten.py``); off: the solver's cover as is.
         cover_search: For ilp: steps of a ruin-and-recreate search for a smaller cover after the LP's
-            rounding (``plan.cover.searched_cover``; ~2-3 ms a step). 0: none.
+            rounding (``plan.cover.searched_cover``; ~1.5-2 ms a step; it stops at the LP bound). 0: none.
     """
 
     planner: str = "ilp"
@@ -240,7 +240,7 @@ def plan_coverage(cloud: PointCloud, model: ContactModel, settings: PlanSettings
         rows = cover.rows if rounded is None else fewest([cover.rows, rounded.rows])
         if settings.planner == "ilp" and settings.cover_search:
             rows = searched_cover(matrix, rows, target_used, need, settings.cover_search, settings.seed,
-                                  weight=relaxation.x + 1e-3)
+                                  weight=relaxation.x + 1e-3, lower_bound=relaxation.bound)
         timings["cover"] = time.perf_counter() - tic_cover
         tic = time.perf_counter()  # the tour: rows come back in visiting order
         positions = cloud.points[candidates.indices]
