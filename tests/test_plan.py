@@ -62,6 +62,22 @@ def test_lp_bound_alone_matches_the_integer_programs_and_can_be_left_to_the_call
     assert sorted(unbounded.rows) == [0, 1] and unbounded.lower_bound in (None, 2)
 
 
+def test_lp_bound_counts_a_press_stronger_than_the_need_as_the_need_and_stays_below_the_optimum():
+    # Two points, one strong press each: unclipped, the LP would take a tenth of each (bound 1).
+    strong = np.array([[10.0, 0.0], [0.0, 10.0]])
+    assert lp_relaxation(strong).bound == 2 and ilp_cover(strong).optimal
+    rng = np.random.default_rng(5)
+    for _ in range(20):  # against every subset of 8 rows
+        hits = rng.random((8, 12)) < 0.3
+        matrix = np.where(hits, rng.uniform(0.2, 6.0, hits.shape), 0.0)
+        matrix[0, ~covered_by(matrix, np.arange(8), 2.3)] = 2.3
+        for target in (1.0, 0.75):
+            needed = needed_points(target, 12)
+            optimum = min(len(rows) for k in range(1, 9) for rows in itertools.combinations(range(8), k)
+                          if covered_by(matrix, rows, 2.3).sum() >= needed)
+            assert lp_relaxation(matrix, target, 2.3).bound <= optimum == len(ilp_cover(matrix, target, 1.0, 2.3).rows)
+
+
 def test_rounding_the_lp_solution_finds_what_greedy_misses_and_keeps_no_redundant_press():
     relaxation = lp_relaxation(GREEDY_TRAP)
     assert relaxation.bound == 2 and np.allclose(relaxation.x, [1, 1, 0, 0, 0])
@@ -144,7 +160,7 @@ def test_points_covered_by_the_same_candidates_share_one_constraint_in_the_order
     matrix[:, 110:] = 0.0  # and ten points no candidate reaches
     program = cover_program(matrix, 0.8)
     links, total = program["constraints"]
-    in_reach = matrix[:, covered_by(matrix, np.arange(30))]
+    in_reach = np.minimum(matrix[:, covered_by(matrix, np.arange(30))], 1.0)  # clipped at the need
     patterns, counts = np.unique(in_reach.T, axis=0, return_counts=True)  # lexicographic
     assert 60 <= len(patterns) < 110
     assert np.array_equal(links.A.toarray()[:, :30], patterns)

@@ -108,9 +108,10 @@ def ilp_cover(matrix: np.ndarray, target: float | None = 1.0, time_limit: float 
               lower_bound: bool = True, program: dict | None = None) -> Cover:
     """Minimum set cover as an integer program (HiGHS), time-limited, never worse than greedy.
 
-    Full cover: min sum x  s.t.  S^T x >= need on every point.  Partial (``target`` < 1): a variable
-    y per point in [0, 1] with S^T x >= need y and sum y >= needed (y need not be declared integral:
-    for 0/1 x the best y is 0/1 anyway). With ``lower_bound`` the LP relaxation is solved first, for
+    Full cover: min sum x  s.t.  S^T x >= need on every point, S clipped at ``need`` (the same 0/1
+    solutions, a tighter relaxation).  Partial (``target`` < 1): a variable y per point in [0, 1]
+    with S^T x >= need y and sum y >= needed (y need not be declared integral: for 0/1 x the best y
+    is 0/1 anyway). With ``lower_bound`` the LP relaxation is solved first, for
     the bound and for a cover rounded from its solution (``rounded_cover``), and the branch and bound
     gets what is left of ``time_limit``; without it the branch and bound gets all of it and the bound
     is only its dual bound (None if it proved nothing), so that a caller can solve the relaxation
@@ -364,9 +365,14 @@ def _program(strength: np.ndarray, needed: int, need: float) -> dict:
     """``scipy.optimize.milp`` arguments of the set cover of ``needed`` points (see ``ilp_cover``)."""
     m = strength.shape[0]
     in_reach = np.flatnonzero(reachable(strength, need))
+    # A press stronger than a point's need counts, for 0/1 choices, as the need itself: clipped there
+    # the LP is tighter and every integer cover the same (at confidence 0.9 the built-in bowl's bound
+    # rises 9 -> 14, the wok's 10 -> 20; 0/1 strengths against a need of 1 do not change).
+    columns = _Columns(strength)
+    columns.values = np.minimum(columns.values, need)
     # Points covered by exactly the same candidates share one constraint (their y is weighted by
     # their number). Few merge on a camera cloud, but it costs nothing.
-    a, weights = _Columns(strength).distinct(in_reach)  # patterns x candidates
+    a, weights = columns.distinct(in_reach)  # patterns x candidates
     k = a.shape[0]
     if needed >= len(in_reach):  # every reachable point: no y variables
         return dict(c=np.ones(m), constraints=[optimize.LinearConstraint(a, lb=need, ub=np.inf)],
