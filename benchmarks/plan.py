@@ -2,13 +2,15 @@
 
 Usage: python benchmarks/plan.py [--dishes bowl,plate,pan,square] [--up-axis z] [--ycb] [--target 0.98]
                                  [--confidence P] [--model default] [--repeats 1] [--strokes]
+                                 [--cover-search N]
 
 Every planner gets the same model and cloud (2048 points) and the ILP/greedy planners the same
 candidates. Plan time includes inference. Ratios (ilp / paper, greedy / paper) are what to compare on
 a noisy machine; times are medians over --repeats. Where no candidate set reaches the target, every
 reachable point is planned instead (target "max" in the table). ``--strokes`` adds the ILP plan for
 sliding between presses (``ilp+strokes``: the ILP plan pruned by the slides' predicted wipe), whose
-time includes predicting the strokes.
+time includes predicting the strokes. ``--cover-search N``: the ILP plans with N steps of the search
+for a smaller cover (``sponge plan --cover-search``).
 """
 
 from __future__ import annotations
@@ -40,6 +42,7 @@ def main():
     parser.add_argument("--repeats", type=int, default=1)
     parser.add_argument("--confidence", type=float, help="planning confidence (default: the model's threshold)")
     parser.add_argument("--strokes", action="store_true", help="also the ILP plan for sliding between presses")
+    parser.add_argument("--cover-search", type=int, default=0, help="steps of the ILP planner's cover search")
     parser.add_argument("--json", help="also write the rows here")
     args = parser.parse_args()
     target = None if args.target == "max" else float(args.target)
@@ -49,7 +52,7 @@ def main():
         dishes += [load_dish(SHARED / f"{n}_ycb.obj", up_axis="y") for n in ("bowl", "plate")]
     planners = ["paper", "greedy", "ilp"] + (["ilp+strokes"] if args.strokes else [])
     rows = []
-    print(f"target {args.target}, model {args.model}")
+    print(f"target {args.target}, model {args.model}, cover search {args.cover_search} steps")
     print(f"{'dish':10s} {'planner':11s} {'target':>6s} {'waypoints':>9s} {'bound':>5s} {'covered':>8s} {'path m':>7s} {'time s':>7s}")
     for dish in dishes:
         cloud = at_density(look(dish).cloud, 2048, model.spacing_range)  # as `sponge plan` sees it
@@ -57,7 +60,8 @@ def main():
         for name in planners:
             planner = name.removesuffix("+strokes")
             settings = PlanSettings(planner=planner, target=target, confidence=args.confidence,
-                                    strokes=name.endswith("+strokes"))
+                                    strokes=name.endswith("+strokes"),
+                                    cover_search=args.cover_search if planner == "ilp" else 0)
             try:
                 plan_coverage(cloud, model, settings, sponge=model.sponge)
             except InputError:  # out of reach on this dish: every reachable point, as the benchmark does
