@@ -6,9 +6,9 @@ Usage: python benchmarks/cover_search.py [--dishes bowl,plate] [--ycb] [--unseen
 Each dish is seen by the built-in camera at the model's density (as `sponge plan` sees it) and
 planned with the ILP planner at the goal benchmark's settings (`--confidence 0.9 --target 0.975
 --out-of-reach scale`; `--threshold`: at the model's threshold, target 0.98, `--out-of-reach max`)
-once per search budget. Prints presses, the LP bound (the search stops there), predicted coverage, path and the cover's and the plan's time
-(the cover's includes the search). ``--unseen`` adds the dishes of ``unseen_dishes.py``, from their
-files in the cache folder (written where missing).
+once per search budget. Prints presses, the LP bound (the search stops there), predicted coverage,
+path and the cover's and the plan's time (the cover's includes the search). ``--unseen`` adds the
+dishes of ``unseen_dishes.py``, from their files in the cache folder (written where missing).
 """
 
 from __future__ import annotations
@@ -58,17 +58,19 @@ def main():
         print(f"cover_search.py: {error}", file=sys.stderr)
         sys.exit(2)
     rows = []
-    print(f"{'dish':14s} {'steps':>5s} {'presses':>7s} {'bound':>5s} {'covered':>8s} {'path m':>7s} {'cover s':>7s} {'plan s':>6s}")
+    print(f"{'dish':14s} {'steps':>5s} {'presses':>7s} {'bound':>5s} {'covered':>8s} {'path m':>7s} "
+          f"{'cover s':>7s} {'plan s':>6s}")
     for dish in dishes:
         cloud = at_density(look(dish).cloud, 2048, model.spacing_range)
         for setting in settings:
             plan = plan_coverage(cloud, model, setting)
             row = dict(dish=dish.name, steps=setting.cover_search, presses=len(plan), lower_bound=plan.lower_bound,
-                       coverage=plan.coverage,
-                       path_length_m=plan.path_length, cover_s=plan.timings["cover"], plan_s=plan.timings["total"])
+                       coverage=plan.coverage, path_length_m=plan.path_length, cover_s=plan.timings["cover"],
+                       plan_s=plan.timings["total"])
             rows.append(row)
-            print(f"{dish.name:14s} {row['steps']:5d} {row['presses']:7d} {row['lower_bound']:5d} {row['coverage']:8.4f} "
-                  f"{row['path_length_m']:7.3f} {row['cover_s']:7.2f} {row['plan_s']:6.2f}", flush=True)
+            print(f"{dish.name:14s} {row['steps']:5d} {row['presses']:7d} {row['lower_bound']:5d} "
+                  f"{row['coverage']:8.4f} {row['path_length_m']:7.3f} {row['cover_s']:7.2f} {row['plan_s']:6.2f}",
+                  flush=True)
     if args.json:
         Path(args.json).write_text(json.dumps(rows, indent=1))
 
