@@ -473,7 +473,8 @@ STROKE_TRUST_HELP = ("with --strokes: the share of the model's probability a sli
                      "higher trusts the slides more, for fewer presses)")
 
 COVER_SEARCH_HELP = ("with --planner ilp: steps of a search for a smaller cover after the LP's rounding (default 0: "
-                     "none; 100 took 0-3 presses off each of eight dishes' plans, for 0.1-0.5 s more)")
+                     "none; 100 took 0-5 presses off each of eight dishes' plans, for 0.1-0.5 s more, and cost "
+                     "coverage where the model is weakest)")
 
 QUICK_BENCHMARK = dict(dishes=("plate",), placements=1, planners=("paper", "ilp"), models=("local", "rigid"),
                        target=0.6, centres=32, points=1024, n_sets=4)
