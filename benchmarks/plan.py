@@ -60,8 +60,7 @@ def main():
         for name in planners:
             planner = name.removesuffix("+strokes")
             settings = PlanSettings(planner=planner, target=target, confidence=args.confidence,
-                                    strokes=name.endswith("+strokes"),
-                                    cover_search=args.cover_search if planner == "ilp" else 0)
+                                    strokes=name.endswith("+strokes"), cover_search=args.cover_search)
             try:
                 plan_coverage(cloud, model, settings, sponge=model.sponge)
             except InputError:  # out of reach on this dish: every reachable point, as the benchmark does

@@ -235,7 +235,9 @@ def searched_cover(matrix: np.ndarray, rows, target: float | None = 1.0, need: f
     columns = _Columns(strength)
     rng = np.random.default_rng(seed)
     current = np.asarray(rows, dtype=int)
-    for _ in range(steps if len(current) > max(1, lower_bound) else 0):
+    for _ in range(steps):
+        if len(current) <= max(1, lower_bound):  # nothing smaller exists
+            break
         # The points one row touches, counted in each row of the cover (sparse slices cost a third of
         # a step on a 512 x 2048 matrix; this, a gather of a few thousand entries).
         points = np.flatnonzero(strength[current[rng.integers(len(current))]] > 0)
@@ -246,8 +248,6 @@ def searched_cover(matrix: np.ndarray, rows, target: float | None = 1.0, need: f
         tried = _without_redundant(strength, tried, needed, need, rng.permutation(len(tried)))
         if len(tried) <= len(current):
             current = tried
-        if len(current) <= lower_bound:
-            break
     # A cover of the same size is no better, and the one given may already be the tour-friendlier.
     return current if len(current) < len(rows) else np.asarray(rows, dtype=int)
 
