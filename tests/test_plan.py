@@ -503,6 +503,8 @@ def test_surface_paths_are_short_even_and_the_same_from_the_cache():
         (["--dish", "bowl", "--strokes", "--stroke-trust", "nan"], "--stroke-trust must be"),
         (["--dish", "bowl", "--cover-search", "-1"], "--cover-search must be"),
         (["--dish", "bowl", "--cover-search", "many"], "--cover-search"),
+        (["--dish", "bowl", "--yaws=0,ninety"], "--yaws (degrees) must be one or more finite"),
+        (["--dish", "bowl", "--yaws=0,inf"], "--yaws (degrees) must be one or more finite"),
     ],
 )
 def test_plan_bad_input_is_one_line_and_exit_2(capsys, tmp_path, args, needle):

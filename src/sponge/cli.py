@@ -16,14 +16,15 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"sponge: error: {message} (see '{self.prog} --help')\n")
 
 
-def _floats(text: str, count: int, what: str) -> list[float]:
-    parts = text.split(",")
+def _floats(text: str, count: int | None, what: str) -> list[float]:
+    """``count`` finite comma-separated numbers (None: one or more)."""
     try:
-        values = [float(p) for p in parts]
+        values = [float(p) for p in text.split(",")]
     except ValueError:
         values = []
-    if len(values) != count or not all(math.isfinite(v) for v in values):
-        raise SpongeError(f"{what} must be {count} finite comma-separated numbers, got {text!r}")
+    if not values or (count is not None and len(values) != count) or not all(math.isfinite(v) for v in values):
+        how_many = "one or more" if count is None else str(count)
+        raise SpongeError(f"{what} must be {how_many} finite comma-separated numbers, got {text!r}")
     return values
 
 
@@ -35,7 +36,7 @@ def _finite(value: float, what: str) -> float:
 
 def _yaws(text: str) -> tuple[float, ...]:
     """``--yaws``: any number of finite comma-separated degrees."""
-    return tuple(_floats(text, len(text.split(",")), "--yaws"))
+    return tuple(_floats(text, None, "--yaws (degrees)"))
 
 
 def _positive(value: float, what: str, unit: str) -> float:
