@@ -44,6 +44,24 @@ def test_bad_input_is_one_line_and_exit_2(capsys, args, needle):
     assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
 
 
+@pytest.mark.parametrize("args,needle", [
+    (["plan", "--dish", "bowl", "--seed", "-1"], "--seed must be a whole number from 0"),
+    (["benchmark", "--quick", "--seed", str(2**32)], "--seed must be a whole number from 0"),
+    (["generate", "--dishes", "bowl:1", "--presses", "1", "--seed", "-3"], "--seed"),
+    (["generate", "--dishes", "bowl:1", "--presses", "1", "--save-every", "0"], "--save-every must be positive"),
+    (["train", "--data", "x.h5", "--arch", "local", "--seed", "-1"], "--seed"),
+    (["train", "--data", "x.h5", "--arch", "local", "--lr", "-1"], "--lr (learning rate) must be positive"),
+    (["train", "--data", "x.h5", "--arch", "local", "--patience", "0"], "--patience must be at least 1"),
+    (["train", "--data", "x.h5", "--arch", "local", "--max-minutes", "-5"], "--max-minutes must be positive"),
+])
+def test_bad_numbers_are_refused_before_anything_is_written(tmp_path, capsys, args, needle):
+    out = tmp_path / "out"
+    assert main([*args, "--out", str(out / "x.h5" if args[0] == "generate" else out)]) == 2
+    err = capsys.readouterr().err
+    assert needle in err and len(err.strip().splitlines()) == 1 and "Traceback" not in err
+    assert not out.exists()
+
+
 @pytest.mark.parametrize("args,command", [
     (["press", "--dish", "bowl", "--index", "3", "--yaw", "0", "--bogus"], "sponge press"),
     (["dataset", "info", "x.h5", "--bogus"], "sponge dataset info"),

@@ -61,6 +61,12 @@ def _not_negative(value: float, what: str, unit: str) -> float:
     return value
 
 
+def _seed(value: int) -> int:
+    if not 0 <= value < 2**32:  # what every generator takes (numpy, torch, the HDF5 attributes)
+        raise SpongeError(f"--seed must be a whole number from 0 to {2**32 - 1}, got {value}")
+    return value
+
+
 def _points(value: int) -> int:
     if value < 16:
         raise SpongeError(f"--points must be at least 16, got {value}")
@@ -132,6 +138,8 @@ def cmd_generate(args) -> int:
         force_range=_range(args.force_range, "--force-range"),
         young_range=_range(args.young_range, "--young-range"),
     )
+    _seed(args.seed)
+    _positive(args.save_every, "--save-every", "seconds")
     dishes = [(e, args.presses) for e in parse_dish_spec(args.dishes, args.seed, TRAIN, args.up_axis)]
     if args.heldout:
         dishes += [(e, args.heldout_presses) for e in parse_dish_spec(args.heldout, args.seed, HELDOUT, args.up_axis)]
@@ -183,6 +191,12 @@ def cmd_train(args) -> int:
         raise SpongeError(f"unknown --symmetry {args.symmetry!r}; use one of {', '.join(SYMMETRIES)}")
     if args.epochs < 1 or args.batch < 1:
         raise SpongeError("--epochs and --batch must be at least 1")
+    if args.patience < 1:
+        raise SpongeError(f"--patience must be at least 1 epoch, got {args.patience}")
+    _positive(args.lr, "--lr (learning rate)", "e.g. 2e-3")
+    if args.max_minutes is not None:
+        _positive(args.max_minutes, "--max-minutes", "minutes")
+    _seed(args.seed)
     train(args.data, arch=args.arch, out=args.out, epochs=args.epochs, batch=args.batch, lr=args.lr,
           patience=args.patience, seed=args.seed, max_minutes=args.max_minutes, command=["sponge", *sys.argv[1:]],
           init=args.init, backbone=args.backbone, symmetry=args.symmetry, teacher=args.teacher,
@@ -266,7 +280,7 @@ def cmd_plan(args) -> int:
     if args.cloud is not None and args.place:
         raise SpongeError("--place moves a --dish; a --cloud is planned where it was scanned")
     settings = PlanSettings(planner=args.planner, target=_target(args.target), centres=args.centres,
-                            yaws_deg=_yaws(args.yaws), seed=args.seed,
+                            yaws_deg=_yaws(args.yaws), seed=_seed(args.seed),
                             time_limit=_not_negative(args.time_limit, "--time-limit", "seconds"),
                             confidence=args.confidence, strokes=args.strokes, stroke_spacing=args.stroke_spacing,
                             stroke_trust=args.stroke_trust, out_of_reach=args.out_of_reach,
@@ -487,6 +501,7 @@ def cmd_benchmark(args) -> int:
     def names(text):
         return tuple(s.strip() for s in text.split(",") if s.strip())
 
+    _seed(args.seed)
     if args.quick:
         spec = BenchmarkSpec(**QUICK_BENCHMARK, seed=args.seed)
     else:
