@@ -85,3 +85,32 @@ def test_png_is_not_half_written_on_error(tmp_path, capsys):
     png.write_bytes(b"previous picture")
     assert main(["press", "--dish", "bowl", "--index", "99999", "--yaw", "0", "--png", str(png)]) == 2
     assert png.read_bytes() == b"previous picture"
+
+
+@pytest.mark.parametrize("args", [
+    ["plan", "--dish", "bowl", "--out", "{file}/plan"],
+    ["press", "--dish", "bowl", "--index", "3", "--yaw", "0", "--png", "{file}/press.png"],
+    ["generate", "--dishes", "bowl:1", "--presses", "1", "--out", "{file}/data.h5"],
+    ["train", "--data", "x.h5", "--arch", "local", "--out", "{file}"],
+    ["benchmark", "--quick", "--out", "{file}/bench"],
+    ["press", "--dish", "bowl", "--index", "3", "--yaw", "0", "--png", "{folder}"],
+])
+def test_an_output_that_cannot_be_written_is_refused_before_any_work(tmp_path, capsys, args):
+    a_file = tmp_path / "a_file"
+    a_file.write_text("keep me")
+    code = main([arg.format(file=a_file, folder=tmp_path) for arg in args])
+    err = capsys.readouterr().err
+    assert code == 2 and len(err.strip().splitlines()) == 1 and "Traceback" not in err
+    assert str(a_file) in err or str(tmp_path) in err
+    assert a_file.read_text() == "keep me"
+
+
+def test_a_file_system_refusal_is_one_line(monkeypatch, capsys):
+    from sponge.data import dataset_file
+
+    def refused(path):
+        raise PermissionError(13, "Permission denied", str(path))
+
+    monkeypatch.setattr(dataset_file, "load", refused)
+    assert main(["dataset", "info", "locked.h5"]) == 2
+    assert capsys.readouterr().err.strip() == "sponge: error: Permission denied: 'locked.h5'"

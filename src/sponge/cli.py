@@ -61,6 +61,37 @@ def _not_negative(value: float, what: str, unit: str) -> float:
     return value
 
 
+def _creatable(path: Path, option: str, given: str) -> None:
+    """``path`` exists as a folder or can be made: its nearest existing ancestor is a writable folder."""
+    import os
+
+    ancestor = path.absolute()
+    while not ancestor.exists():
+        ancestor = ancestor.parent
+    if not ancestor.is_dir():
+        raise SpongeError(f"{option} {given!r} cannot be written: {str(ancestor)!r} is a file, not a folder")
+    if not os.access(ancestor, os.W_OK | os.X_OK):
+        raise SpongeError(f"{option} {given!r} cannot be written: no permission to write in {str(ancestor)!r}")
+
+
+def _out_folder(given: str, option: str, contents: str) -> Path:
+    """An output folder, checked before any work: not a file, and creatable."""
+    folder = Path(given)
+    if folder.exists() and not folder.is_dir():
+        raise SpongeError(f"{option} {given!r} is a file; give a folder for {contents}")
+    _creatable(folder, option, given)
+    return folder
+
+
+def _out_file(given: str | None, option: str) -> str | None:
+    """An output file (None passes), checked before any work: not a folder, and its folder creatable."""
+    if given is not None:
+        if Path(given).is_dir():
+            raise SpongeError(f"{option} {given!r} is a folder; give a file name")
+        _creatable(Path(given).parent, option, given)
+    return given
+
+
 def _seed(value: int) -> int:
     if not 0 <= value < 2**32:  # what every generator takes (numpy, torch, the HDF5 attributes)
         raise SpongeError(f"--seed must be a whole number from 0 to {2**32 - 1}, got {value}")
@@ -84,6 +115,7 @@ def cmd_press(args) -> int:
     yaw = _finite(args.yaw, "--yaw")
     force = _positive(args.force, "--force", "newtons")
     sponge = _sponge(args)
+    _out_file(args.png, "--png")
     dish = resolve_dish(args.dish, args.up_axis)
     cloud = capture(dish, n_points=_points(args.points))
     if args.at is not None:
@@ -140,6 +172,7 @@ def cmd_generate(args) -> int:
     )
     _seed(args.seed)
     _positive(args.save_every, "--save-every", "seconds")
+    _out_file(args.out, "--out")
     dishes = [(e, args.presses) for e in parse_dish_spec(args.dishes, args.seed, TRAIN, args.up_axis)]
     if args.heldout:
         dishes += [(e, args.heldout_presses) for e in parse_dish_spec(args.heldout, args.seed, HELDOUT, args.up_axis)]
@@ -156,6 +189,7 @@ def cmd_generate(args) -> int:
 def cmd_dataset_info(args) -> int:
     from sponge.data import dataset_file
 
+    _out_file(args.png, "--png")
     dataset = dataset_file.load(args.file)
     info = dataset_file.summary(dataset)
     if args.png:
@@ -197,6 +231,7 @@ def cmd_train(args) -> int:
     if args.max_minutes is not None:
         _positive(args.max_minutes, "--max-minutes", "minutes")
     _seed(args.seed)
+    _out_folder(args.out, "--out", "model.pt and card.json")
     train(args.data, arch=args.arch, out=args.out, epochs=args.epochs, batch=args.batch, lr=args.lr,
           patience=args.patience, seed=args.seed, max_minutes=args.max_minutes, command=["sponge", *sys.argv[1:]],
           init=args.init, backbone=args.backbone, symmetry=args.symmetry, teacher=args.teacher,
@@ -289,9 +324,7 @@ def cmd_plan(args) -> int:
     start = _floats(args.start, 3, "--start") if args.start else None
     model = resolve_model(args.model)
     sponge = model.sponge  # the one the model was trained for
-    out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        raise SpongeError(f"--out {args.out!r} is a file; give a folder for plan.json, plan.png and plan.html")
+    out = _out_folder(args.out, "--out", "plan.json, plan.png and plan.html")
     camera = _floats(args.camera_pos, 3, "--camera-pos") if args.camera_pos else None
     n_points = _points(args.points)
     if args.cloud is not None and args.segmented:
@@ -404,9 +437,7 @@ def cmd_replan(args) -> int:
     from sponge.sim.sponge_body import SpongeSpec
 
     record = read_plan(args.plan)
-    out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        raise SpongeError(f"--out {args.out!r} is a file; give a folder for plan.json, plan.png and plan.html")
+    out = _out_folder(args.out, "--out", "plan.json, plan.png and plan.html")
     if out.resolve() == Path(args.plan).resolve().parent:
         raise SpongeError("--out is the folder of the plan being replanned; give another so that it is kept")
     cloud = cloud_from_record(record)
@@ -427,6 +458,7 @@ def cmd_execute(args) -> int:
     from sponge.check.execute import execute_record
     from sponge.plan.plan_file import cloud_from_record, read_plan
 
+    _out_file(args.png, "--png")
     record = read_plan(args.plan)
     slide = args.slide or bool(record["settings"].get("strokes"))  # a stroke plan counts on its slides
     if args.passes > 1 or args.repair:
@@ -502,6 +534,7 @@ def cmd_benchmark(args) -> int:
         return tuple(s.strip() for s in text.split(",") if s.strip())
 
     _seed(args.seed)
+    _out_folder(args.out, "--out", "results.json, table.md and the plot")
     if args.quick:
         spec = BenchmarkSpec(**QUICK_BENCHMARK, seed=args.seed)
     else:
@@ -543,8 +576,7 @@ def cmd_export(args) -> int:
 
     if args.robot != "panda":
         raise SpongeError(f"unknown --robot {args.robot!r}; supported: panda")
-    if Path(args.out).exists() and not Path(args.out).is_dir():
-        raise SpongeError(f"--out {args.out!r} is a file; give a folder for trajectory.json and joints.csv")
+    _out_folder(args.out, "--out", "trajectory.json and joints.csv")
     record = read_plan(args.plan)
     pose = parse_pose(args.object_pose)
     # The hand holds the sponge by its top: the pressing face is one sponge thickness beyond it.
@@ -796,6 +828,11 @@ def main(argv: list[str] | None = None) -> int:
 
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
+    except OSError as exc:  # a file or folder the system refused (full disk, permissions): no traceback
+        if exc.filename is None:
+            raise
+        print(f"sponge: error: {exc.strerror or exc}: {exc.filename!r}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":
