@@ -57,3 +57,29 @@ def test_point_count_area_and_errors():
         assert again.point_area == cloud.point_area
     every = view.cloud(len(view) + 10)
     assert len(every) == len(view) and every.point_area * len(every) == pytest.approx(big.point_area * 3000)
+
+
+def _angles(a, b):
+    return np.degrees(np.arccos(np.clip(np.abs(np.sum(a * b, axis=1)), 0, 1)))
+
+
+def test_a_cloud_files_normals_are_the_cameras_at_its_density_and_nearer_them_when_sparser(bowl):
+    import open3d as o3d
+
+    from sponge.perception.cloud_io import estimate_normals, view_from_points
+
+    view = look(bowl)
+    # As dense as the camera's view (a point per pixel): the camera's own normals.
+    assert np.percentile(_angles(estimate_normals(view.points), view.normals), 99.9) < 0.5
+    # A sparse file (4096 points, no normals): 30 neighbours would reach ~9 mm and smooth the rim;
+    # the nearest within 4 mm (at least 8) stay closer to the normals the models were trained on.
+    sparse = view.cloud(4096)
+    smoothed = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(sparse.points))
+    smoothed.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(0.012, 30))
+    ours = view_from_points(sparse.points)
+    assert np.array_equal(ours.points, sparse.points)
+    ours_off = _angles(ours.normals, sparse.normals)
+    smoothed_off = _angles(np.asarray(smoothed.normals), sparse.normals)
+    assert np.percentile(ours_off, 99) < 0.7 * np.percentile(smoothed_off, 99)
+    assert np.percentile(ours_off, 90) < np.percentile(smoothed_off, 90)
+    assert np.all(np.sum(ours.normals * (ours.camera_position - ours.points), axis=1) > 0)

@@ -2,7 +2,8 @@
 
 Formats: ``.npy`` (N x 3 points, or N x 6 points + normals), ``.xyz``/``.txt`` (same columns, text),
 ``.ply``/``.pcd`` (Open3D). Metres, Z up (``up_axis`` turns other conventions). Normals missing from the
-file are estimated as the camera does; all normals are oriented toward the camera position.
+file are estimated at the scale of the camera's (``estimate_normals``); all normals are oriented toward
+the camera position.
 """
 
 from __future__ import annotations
@@ -21,6 +22,14 @@ from sponge.geometry.mesh_io import MAX_DISH_SIZE_M, up_axis_rotation
 from sponge.perception.camera import CameraSpec, PointCloud, View
 
 CLOUD_SUFFIXES = (".npy", ".xyz", ".txt", ".ply", ".pcd")
+# The built-in camera's views are dense (a point per pixel, ~1 mm apart), so the 30 neighbours its
+# normals are fitted to lie within ~3.3 mm: the models were trained on normals of that scale. A
+# sparser cloud's 30 neighbours reach much further, and normals smoothed over 9-12 mm (a 4096- or
+# 2048-point bowl) turned the bundled model's plan of the built-in bowl from 32 presses executing
+# 99.4% into 17-19 presses executing 91-93%. So a file's normals come from the neighbours within this
+# radius, and from the nearest few where fewer lie within it.
+NORMAL_RADIUS = 0.004  # m
+NORMAL_MIN_NEIGHBOURS = 8
 
 
 def read_points(path: str | Path) -> tuple[np.ndarray, np.ndarray | None]:
@@ -105,13 +114,35 @@ def view_from_points(points: np.ndarray, normals: np.ndarray | None = None, came
         raise InputError(f"the cloud has {len(points)} points; a plan needs at least 64")
     eye = (np.array([*points[:, :2].mean(axis=0), points[:, 2].max() + camera.height]) if camera_position is None
            else np.asarray(camera_position, dtype=float))
+    if normals is None:
+        normals = estimate_normals(points, camera.normal_neighbours)
     cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points))
-    if normals is not None:
-        cloud.normals = o3d.utility.Vector3dVector(normals)
-    else:
-        cloud.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(camera.normal_radius, camera.normal_neighbours))
+    cloud.normals = o3d.utility.Vector3dVector(normals)
     cloud.orient_normals_towards_camera_location(eye)
     return View(np.asarray(cloud.points).copy(), np.asarray(cloud.normals).copy(), eye)
+
+
+def estimate_normals(points: np.ndarray, max_neighbours: int = 30, radius: float = NORMAL_RADIUS,
+                     min_neighbours: int = NORMAL_MIN_NEIGHBOURS) -> np.ndarray:
+    """(N, 3) unit normals (unoriented): the plane of each point's neighbours within ``radius`` (the
+    nearest ``max_neighbours`` of them), or of its ``min_neighbours`` nearest where fewer lie within it.
+
+    In a cloud as dense as the camera's views these are the camera's normals; in a sparser one, the
+    nearest to them that its points allow.
+    """
+    import open3d as o3d
+
+    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points))
+    cloud.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(radius, max_neighbours))
+    near = np.asarray(cloud.normals).copy()
+    from scipy.spatial import cKDTree
+
+    within = cKDTree(points).query_ball_point(points, radius, return_length=True)
+    sparse = within < min_neighbours + 1  # the point itself is one of them
+    if sparse.any():
+        cloud.estimate_normals(o3d.geometry.KDTreeSearchParamKNN(min_neighbours + 1))
+        near[sparse] = np.asarray(cloud.normals)[sparse]
+    return near
 
 
 def area_per_point(points: np.ndarray, camera_position: np.ndarray) -> float:
