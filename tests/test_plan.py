@@ -532,6 +532,24 @@ def test_plan_refuses_bad_clouds(capsys, tmp_path):
     assert not (tmp_path / "o").exists()
 
 
+def test_a_sparse_cloud_without_normals_is_planned_with_a_warning(capsys, tmp_path, bowl):
+    from sponge.perception.camera import look
+
+    view = look(bowl)
+    sparse = view.cloud(4096)
+    np.save(tmp_path / "points.npy", sparse.points)
+    np.save(tmp_path / "with_normals.npy", np.c_[sparse.points, sparse.normals])
+    np.save(tmp_path / "dense.npy", view.points)
+    for name, warned in (("points.npy", True), ("with_normals.npy", False), ("dense.npy", False)):
+        out = tmp_path / name.replace(".npy", "")
+        code = main(["plan", "--cloud", str(tmp_path / name), "--segmented", "--model", "rigid", "--planner", "greedy",
+                     "--centres", "16", "--target", "0.3", "--out", str(out)])
+        err = capsys.readouterr().err
+        assert code == 0 and ("the cloud has no normals" in err) == warned, (name, err)
+        normals = json.loads((out / "plan.json").read_text())["dish"]["source"]["normals"]
+        assert normals == ("from the file" if name == "with_normals.npy" else "estimated")
+
+
 def test_corrupt_cloud_files_are_one_line_errors_without_the_readers_chatter(capfd, tmp_path):
     # Open3D's PLY reader prints its parse errors from C (past Python's sys.stderr) and hands back
     # what it read before them: a truncated file must not pass for a cloud of its first points.

@@ -349,6 +349,8 @@ def cmd_plan(args) -> int:
         name = dish.name
     cloud = _cloud_for(model, view, n_points)
     plan = plan_coverage(cloud, model, settings, start, sponge, press)
+    if source.get("normals") == "estimated":  # a cloud file without normals (after its errors, if any)
+        _warn_if_too_sparse_for_normals(view)
     record = plan_record(plan, cloud, dish={"name": name, "source": source}, model=_model_record(args.model, model),
                          sponge=dataclasses.asdict(sponge), press=press.to_dict(), start=start,
                          command=["sponge", *sys.argv[1:]])
@@ -377,6 +379,17 @@ def _cloud_for(model, view, n_points: int):
               f"model's training clouds (at most {high * 1000:.1f} mm): its contact maps are less reliable; "
               "give a denser cloud", file=sys.stderr)
     return cloud
+
+
+def _warn_if_too_sparse_for_normals(view) -> None:
+    from sponge.perception.cloud_io import NORMAL_MIN_NEIGHBOURS, NORMAL_RADIUS, too_few_neighbours
+
+    sparse = float(too_few_neighbours(view.points).mean())
+    if sparse > 0.5:
+        print(f"sponge: warning: the cloud has no normals, and {sparse:.0%} of its points have fewer than "
+              f"{NORMAL_MIN_NEIGHBOURS} others within {NORMAL_RADIUS * 1000:g} mm: its normals are fitted over a "
+              "wider patch than the model's training normals, and the plan may miss more than it predicts; give "
+              "normals (N x 6 columns) or a denser cloud", file=sys.stderr)
 
 
 def _write_plan(out: Path, record: dict, plan, cloud, model_name: str, sponge_size, start, as_json: bool,

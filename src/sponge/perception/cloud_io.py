@@ -135,14 +135,19 @@ def estimate_normals(points: np.ndarray, max_neighbours: int = 30, radius: float
     cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points))
     cloud.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(radius, max_neighbours))
     near = np.asarray(cloud.normals).copy()
-    from scipy.spatial import cKDTree
-
-    within = cKDTree(points).query_ball_point(points, radius, return_length=True)
-    sparse = within < min_neighbours + 1  # the point itself is one of them
+    sparse = too_few_neighbours(points, radius, min_neighbours)
     if sparse.any():
         cloud.estimate_normals(o3d.geometry.KDTreeSearchParamKNN(min_neighbours + 1))
         near[sparse] = np.asarray(cloud.normals)[sparse]
     return near
+
+
+def too_few_neighbours(points: np.ndarray, radius: float = NORMAL_RADIUS,
+                       min_neighbours: int = NORMAL_MIN_NEIGHBOURS) -> np.ndarray:
+    """(N,) bool: points with fewer than ``min_neighbours`` others within ``radius``."""
+    from scipy.spatial import cKDTree
+
+    return cKDTree(points).query_ball_point(points, radius, return_length=True) < min_neighbours + 1  # itself too
 
 
 def area_per_point(points: np.ndarray, camera_position: np.ndarray) -> float:
@@ -181,5 +186,5 @@ def read_cloud_view(path: str | Path, up_axis: str = "z", camera_position=None) 
     normals = None if normals is None else normals @ rotation.T
     view = view_from_points(points, normals, camera_position)
     source = {"cloud_path": str(Path(path).resolve()), "sha256": hashlib.sha256(Path(path).read_bytes()).hexdigest(),
-              "up_axis": up_axis}
+              "up_axis": up_axis, "normals": "estimated" if normals is None else "from the file"}
     return view, source
