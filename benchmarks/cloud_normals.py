@@ -1,0 +1,97 @@
+"""Plans from point clouds without normals, executed in the physics: how much the estimated normals cost.
+
+Usage: python benchmarks/cloud_normals.py [--dishes bowl,plate,PATH] [--up-axis y] [--points 4096,2048]
+       [--scan-noise 0,1] [--rules file,30]
+
+A dish's cloud saved without normals (the camera's points thinned to each of ``--points``, or every
+point it saw with 0) is read back as ``sponge plan --cloud FILE --segmented`` reads it, planned with
+the bundled model (ILP, ``--confidence 0.9``, every reachable point) and executed on the dish
+(retries 2); the camera's own cloud, normals included, is the reference. ``--scan-noise`` adds the
+built-in bowl seen by a synthetic depth sensor (640 x 480, on a table, 2% outliers, that much depth
+noise in mm) and cut out of the scan as ``sponge plan --cloud SCAN`` does; its points are moved back
+onto the bowl for the execution (pressed along the planned normals), so the coverage measures the
+plan, not the noise. Rules: ``file`` (what cloud files get: ``cloud_io.estimate_normals``) and
+``30`` (30 nearest within 12 mm, the rule before 2026-12-20). Minutes per plan; one thread.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+
+import numpy as np
+import open3d as o3d
+import torch
+import trimesh
+
+from sponge.check.execute import execute
+from sponge.geometry.mesh_io import resolve_dish
+from sponge.model.nets import load_model
+from sponge.perception import cloud_io
+from sponge.perception.camera import View, look
+from sponge.perception.density import at_density
+from sponge.perception.scan import segment_scan
+from sponge.perception.synthetic import render_scan
+from sponge.plan.planner import PlanSettings, plan_coverage
+
+
+def thirty_nearest(points, *_, **__):
+    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points))
+    cloud.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(0.012, 30))
+    return np.asarray(cloud.normals).copy()
+
+
+RULES = {"file": cloud_io.estimate_normals, "30": thirty_nearest}
+
+
+def planned_and_executed(dish, view: View, model, on_dish: bool = False) -> str:
+    cloud = at_density(view.cloud, 2048, model.spacing_range)
+    plan = plan_coverage(cloud, model, PlanSettings(planner="ilp", confidence=0.9, target=None), sponge=model.sponge)
+    if on_dish:
+        cloud = dataclasses.replace(cloud, points=np.asarray(trimesh.proximity.closest_point(dish.mesh, cloud.points)[0]))
+    run = execute(dish, cloud, plan.indices, plan.yaws, model.sponge, retries=2)
+    return (f"{len(plan):4d} presses, predicted {plan.coverage:.2%}, executed {run.coverage:.2%}, "
+            f"{int((~run.converged).sum())} failed")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--dishes", default="bowl")
+    parser.add_argument("--up-axis", default="z")
+    parser.add_argument("--points", default="4096,2048", help="points in each file; 0: every point the camera saw")
+    parser.add_argument("--scan-noise", default="", help="depth noise of synthetic scans of the bowl (mm), e.g. 0,1")
+    parser.add_argument("--rules", default="file,30")
+    args = parser.parse_args()
+    torch.set_num_threads(1)
+    model = load_model("default")
+    rules = [r for r in args.rules.split(",") if r]
+    for name in [d for d in args.dishes.split(",") if d]:
+        dish = resolve_dish(name, "z" if "." not in name else args.up_axis)
+        view = look(dish)
+        print(f"{dish.name}, the camera's cloud: {planned_and_executed(dish, view, model)}", flush=True)
+        for count in [int(c) for c in args.points.split(",") if c]:
+            points = view.points if count == 0 else view.cloud(count).points
+            for rule in rules:
+                cloud_io.estimate_normals = RULES[rule]
+                read = cloud_io.view_from_points(points, camera_position=view.camera_position)
+                cloud_io.estimate_normals = RULES["file"]
+                print(f"{dish.name}, {len(points)} points without normals, rule {rule}: "
+                      f"{planned_and_executed(dish, read, model)}", flush=True)
+    bowl = resolve_dish("bowl", "z")
+    for noise in [float(n) for n in args.scan_noise.split(",") if n]:
+        points, pose = render_scan(bowl, eye=(0.15, -0.3, 0.5), width=640, height=480, noise=noise / 1000,
+                                   outliers=0.02, seed=1)
+        for rule in rules:
+            cloud_io.estimate_normals = RULES[rule]
+            segmented = segment_scan(points)
+            cloud_io.estimate_normals = RULES["file"]
+            to_world = pose @ np.linalg.inv(segmented.scan_to_table)
+            rotation, shift = to_world[:3, :3], to_world[:3, 3]
+            v = segmented.view
+            world = View(v.points @ rotation.T + shift, v.normals @ rotation.T, rotation @ v.camera_position + shift)
+            print(f"bowl, scanned with {noise:g} mm noise ({len(v.points)} points), rule {rule}: "
+                  f"{planned_and_executed(bowl, world, model, on_dish=True)}", flush=True)
+
+
+if __name__ == "__main__":
+    main()
