@@ -98,7 +98,9 @@ def view_from_points(points: np.ndarray, normals: np.ndarray | None = None, came
                      camera: CameraSpec = CameraSpec()) -> View:
     """A ``View`` of raw points, to be thinned: checked, normals estimated where missing and turned toward the camera.
 
-    Without ``camera_position`` the camera is put ``camera.height`` above the cloud's centre.
+    Without ``camera_position`` the camera is put ``camera.height`` above the cloud's centre. Missing
+    normals come from ``estimate_normals`` (at most ``camera.normal_neighbours`` within
+    ``NORMAL_RADIUS``), not from ``camera.normal_radius``, which is for the camera's own dense views.
     """
     import open3d as o3d
 
