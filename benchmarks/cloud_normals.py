@@ -1,17 +1,19 @@
 """Plans from point clouds without normals, executed in the physics: how much the estimated normals cost.
 
 Usage: python benchmarks/cloud_normals.py [--dishes bowl,plate,PATH] [--up-axis y] [--points 4096,2048]
-       [--scan-noise 0,1] [--rules file,30]
+       [--scan-noise 0,1] [--scan-seeds 1] [--smoothing 30,0] [--rules file,30]
 
 A dish's cloud saved without normals (the camera's points thinned to each of ``--points``, or every
 point it saw with 0) is read back as ``sponge plan --cloud FILE --segmented`` reads it, planned with
 the bundled model (ILP, ``--confidence 0.9``, every reachable point) and executed on the dish
 (retries 2); the camera's own cloud, normals included, is the reference. ``--scan-noise`` adds the
 built-in bowl seen by a synthetic depth sensor (640 x 480, on a table, 2% outliers, that much depth
-noise in mm) and cut out of the scan as ``sponge plan --cloud SCAN`` does; its points are moved back
-onto the bowl for the execution (pressed along the planned normals), so the coverage measures the
-plan, not the noise. Rules: ``file`` (what cloud files get: ``cloud_io.estimate_normals``) and
-``30`` (30 nearest within 12 mm, the rule before 2026-12-20). Minutes per plan; one thread.
+noise in mm, at each of ``--scan-seeds``) and cut out of the scan as ``sponge plan --cloud SCAN``
+does, its points moved onto local quadrics of each of ``--smoothing`` neighbours (0: left as they
+are); the plan's points are moved back onto the bowl for the execution (pressed along the planned
+normals), so the coverage measures the plan, not the noise. Rules: ``file`` (what cloud files get:
+``cloud_io.estimate_normals``) and ``30`` (30 nearest within 12 mm, the rule before 2026-12-20).
+About a minute per plan; one thread.
 """
 
 from __future__ import annotations
@@ -30,7 +32,7 @@ from sponge.model.nets import load_model
 from sponge.perception import cloud_io
 from sponge.perception.camera import View, look
 from sponge.perception.density import at_density
-from sponge.perception.scan import segment_scan
+from sponge.perception.scan import ScanSpec, segment_scan
 from sponge.perception.synthetic import render_scan
 from sponge.plan.planner import PlanSettings, plan_coverage
 
@@ -60,6 +62,8 @@ def main() -> None:
     parser.add_argument("--up-axis", default="z")
     parser.add_argument("--points", default="4096,2048", help="points in each file; 0: every point the camera saw")
     parser.add_argument("--scan-noise", default="", help="depth noise of synthetic scans of the bowl (mm), e.g. 0,1")
+    parser.add_argument("--scan-seeds", default="1", help="noise seeds of the scans")
+    parser.add_argument("--smoothing", default="30,0", help="neighbours of the scans' quadric smoothing; 0: none")
     parser.add_argument("--rules", default="file,30")
     args = parser.parse_args()
     torch.set_num_threads(1)
@@ -79,19 +83,22 @@ def main() -> None:
                       f"{planned_and_executed(dish, read, model)}", flush=True)
     bowl = resolve_dish("bowl", "z")
     for noise in [float(n) for n in args.scan_noise.split(",") if n]:
-        points, pose = render_scan(bowl, eye=(0.15, -0.3, 0.5), width=640, height=480, noise=noise / 1000,
-                                   outliers=0.02, seed=1)
-        for rule in rules:
-            cloud_io.estimate_normals = RULES[rule]
-            segmented = segment_scan(points)
-            cloud_io.estimate_normals = RULES["file"]
-            to_world = pose @ np.linalg.inv(segmented.scan_to_table)
-            rotation, shift = to_world[:3, :3], to_world[:3, 3]
-            v = segmented.view
-            world = View(v.points @ rotation.T + shift, v.normals @ rotation.T, rotation @ v.camera_position + shift)
-            print(f"bowl, scanned with {noise:g} mm noise ({len(v.points)} points), rule {rule}: "
-                  f"{planned_and_executed(bowl, world, model, on_dish=True)}", flush=True)
-
+        for seed in [int(s) for s in args.scan_seeds.split(",") if s]:
+            points, pose = render_scan(bowl, eye=(0.15, -0.3, 0.5), width=640, height=480, noise=noise / 1000,
+                                       outliers=0.02, seed=seed)
+            for rule in rules:
+                for neighbours in [int(k) for k in args.smoothing.split(",") if k]:
+                    cloud_io.estimate_normals = RULES[rule]
+                    segmented = segment_scan(points, spec=ScanSpec(smoothing_neighbours=neighbours))
+                    cloud_io.estimate_normals = RULES["file"]
+                    to_world = pose @ np.linalg.inv(segmented.scan_to_table)
+                    rotation, shift = to_world[:3, :3], to_world[:3, 3]
+                    v = segmented.view
+                    world = View(v.points @ rotation.T + shift, v.normals @ rotation.T,
+                                 rotation @ v.camera_position + shift)
+                    print(f"bowl, scanned with {noise:g} mm noise (seed {seed}, {len(v.points)} points, table spread "
+                          f"{segmented.table_spread * 1000:.2f} mm), rule {rule}, smoothing {neighbours}: "
+                          f"{planned_and_executed(bowl, world, model, on_dish=True)}", flush=True)
 
 if __name__ == "__main__":
     main()

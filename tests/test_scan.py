@@ -5,7 +5,7 @@ import trimesh
 
 from sponge.cli import main
 from sponge.geometry.dishes import make_dish
-from sponge.perception.scan import segment_scan
+from sponge.perception.scan import ScanSpec, segment_scan
 from sponge.perception.synthetic import render_scan
 from sponge.plan.plan_file import read_plan
 
@@ -34,6 +34,23 @@ def test_segmented_scan_is_the_dish_standing_on_the_table(bowl_scan):
     assert seg.counts["table"] > seg.counts["dish"] > 1000
 
 
+def _distances_to_the_dish(dish, pose, seg):
+    table_to_scan = np.linalg.inv(seg.scan_to_table)
+    world = (seg.view.points @ table_to_scan[:3, :3].T + table_to_scan[:3, 3]) @ pose[:3, :3].T + pose[:3, 3]
+    return np.abs(trimesh.proximity.ProximityQuery(dish.mesh).signed_distance(world))
+
+
+def test_smoothing_takes_the_sensor_noise_off_the_dish_and_the_table_measures_it(bowl_scan):
+    dish, points, pose = bowl_scan
+    smoothed, raw = segment_scan(points), segment_scan(points, spec=ScanSpec(smoothing_neighbours=0))
+    near, far = _distances_to_the_dish(dish, pose, smoothed), _distances_to_the_dish(dish, pose, raw)
+    assert np.median(near) < 0.6 * np.median(far) and np.percentile(near, 95) < 0.7 * np.percentile(far, 95)
+    # 1 mm along the rays, tilted and partly averaged by the 2 mm grid: ~0.76 mm across the table.
+    assert 0.0005 < smoothed.table_spread < 0.001
+    clean, _ = render_scan(dish, eye=(0.15, -0.3, 0.5), noise=0.0, outliers=0.02, seed=1)
+    assert segment_scan(clean).table_spread < 0.00005
+
+
 def test_plan_from_a_scan_covers_the_dish(tmp_path, bowl_scan):
     import open3d as o3d
 
@@ -47,6 +64,8 @@ def test_plan_from_a_scan_covers_the_dish(tmp_path, bowl_scan):
     assert record["summary"]["predicted_coverage"] >= 0.95
     assert np.asarray(record["dish"]["source"]["scan_to_dish"]).shape == (4, 4)
     assert record["dish"]["source"]["segmentation"]["dish"] > 1000
+    assert 0.5 < record["dish"]["source"]["table_spread_mm"] < 1.0
+    assert record["dish"]["source"]["smoothing"] == "local quadrics of 30 neighbours"
 
 
 def test_scans_without_a_dish_are_refused(capsys, tmp_path):

@@ -3,8 +3,9 @@
 Steps (Open3D): drop non-finite points, optionally crop, thin to a voxel grid, find the table as the
 largest plane (RANSAC), keep what stands above it, remove statistical outliers, keep the largest
 cluster (DBSCAN), and express it in the *table frame*: origin on the table under the dish, Z along
-the table's normal toward the camera, X along the sensor's x axis laid on the table. Normals are
-estimated and oriented toward the camera (a ``View``), and the cloud is thinned to N points.
+the table's normal toward the camera, X along the sensor's x axis laid on the table. The dish's
+points are moved onto local quadrics (``smoothing``: the sensor's noise off them), normals estimated
+and oriented toward the camera (a ``View``), and the cloud is thinned to N points.
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ import numpy as np
 from sponge.exceptions import InputError
 from sponge.perception.camera import PointCloud, View
 from sponge.perception.cloud_io import view_from_points
+from sponge.perception.smoothing import SMOOTHING_NEIGHBOURS, project_onto_local_quadrics
 
 
 @dataclasses.dataclass(frozen=True)
@@ -28,6 +30,7 @@ class ScanSpec:
         min_height: Points closer than this above the table belong to it.
         outlier_neighbours, outlier_std: Statistical outlier removal.
         cluster_eps, min_cluster_points: DBSCAN.
+        smoothing_neighbours: Neighbours of each dish point's quadric fit (0: no smoothing).
         crop: (xmin, ymin, zmin, xmax, ymax, zmax) box in the scan's frame, applied first.
     """
 
@@ -38,6 +41,7 @@ class ScanSpec:
     outlier_std: float = 2.0
     cluster_eps: float = 0.012
     min_cluster_points: int = 30
+    smoothing_neighbours: int = SMOOTHING_NEIGHBOURS
     crop: tuple | None = None
 
 
@@ -49,11 +53,14 @@ class SegmentedScan:
         view: The dish's points in the table frame, to be thinned to a cloud (``View.cloud``).
         scan_to_table: (4, 4) transform from the scan's frame to the table frame.
         counts: Points at each step: "scan", "voxels" (after thinning), "table", "dish".
+        table_spread: Robust spread (1.4826 x MAD, m) of the table's thinned points about its plane: the
+            sensor's depth noise, less what the voxel grid averaged away.
     """
 
     view: View
     scan_to_table: np.ndarray
     counts: dict
+    table_spread: float
 
 
 def segment_scan(points: np.ndarray, camera_position=(0.0, 0.0, 0.0), spec: ScanSpec = ScanSpec(),
@@ -87,6 +94,8 @@ def segment_scan(points: np.ndarray, camera_position=(0.0, 0.0, 0.0), spec: Scan
                          "crop the scan to the table and the dish (--crop)")
     xyz = np.asarray(cloud.points)
     height = xyz @ normal + offset
+    on_table = height[inliers]
+    table_spread = 1.4826 * float(np.median(np.abs(on_table - np.median(on_table))))
     above = cloud.select_by_index(np.flatnonzero(height > spec.min_height).tolist())
     if len(above.points) < spec.min_cluster_points:
         raise InputError("nothing stands on the table in the scan: no dish found")
@@ -99,8 +108,9 @@ def segment_scan(points: np.ndarray, camera_position=(0.0, 0.0, 0.0), spec: Scan
     counts["dish"] = len(dish)
     scan_to_table = table_frame(normal, offset, dish)
     in_table = dish @ scan_to_table[:3, :3].T + scan_to_table[:3, 3]
+    in_table = project_onto_local_quadrics(in_table, spec.smoothing_neighbours)
     eye = scan_to_table[:3, :3] @ camera + scan_to_table[:3, 3]
-    return SegmentedScan(view_from_points(in_table, None, eye), scan_to_table, counts)
+    return SegmentedScan(view_from_points(in_table, None, eye), scan_to_table, counts, table_spread)
 
 
 def table_frame(normal: np.ndarray, offset: float, dish: np.ndarray) -> np.ndarray:
@@ -134,8 +144,11 @@ def read_scan_view(path, camera_position=(0.0, 0.0, 0.0), crop=None) -> tuple[Vi
     from sponge.perception.cloud_io import read_points
 
     points, _ = read_points(path)  # a scene's normals are re-estimated on the dish alone
-    segmented = segment_scan(points, camera_position, ScanSpec(crop=None if crop is None else tuple(crop)))
+    spec = ScanSpec(crop=None if crop is None else tuple(crop))
+    segmented = segment_scan(points, camera_position, spec)
     source = {"cloud_path": str(Path(path).resolve()), "sha256": hashlib.sha256(Path(path).read_bytes()).hexdigest(),
               "scan_to_dish": np.round(segmented.scan_to_table, 9).tolist(),
-              "camera_position": [float(v) for v in camera_position], "segmentation": segmented.counts}
+              "camera_position": [float(v) for v in camera_position], "segmentation": segmented.counts,
+              "table_spread_mm": round(segmented.table_spread * 1000, 3),
+              "smoothing": f"local quadrics of {spec.smoothing_neighbours} neighbours"}
     return segmented.view, source

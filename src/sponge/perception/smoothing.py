@@ -1,0 +1,52 @@
+"""Moving-least-squares smoothing of a scanned surface: each point onto a quadric fitted to its neighbours.
+
+A depth sensor's points scatter along its rays, and a 2 mm voxel grid's averages sit off a curved
+surface; normals fitted to such points are rough, and the contact models learned from exact
+surfaces. Projecting onto the neighbours' *plane* removes the noise but flattens a rim's lip; a
+quadric (height over the neighbours' tangent plane, to second order) keeps the curvature. Measured on
+scans of the built-in bowl (NOTES.md, 2026-12-24): the executed coverage rose at every noise level.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+SMOOTHING_NEIGHBOURS = 30
+_CHUNK = 20000  # points per batch: the (chunk, k, 6) design matrices stay under ~30 MB
+
+
+def project_onto_local_quadrics(points: np.ndarray, neighbours: int = SMOOTHING_NEIGHBOURS) -> np.ndarray:
+    """(N, 3) points, each moved along its neighbourhood's normal onto the quadric fitted to its ``neighbours`` nearest.
+
+    The quadric is the least-squares height w = a u^2 + b uv + c v^2 + d u + e v + f over the tangent
+    plane of the neighbourhood (its two largest principal axes u, v; the smallest is the normal w).
+    Clouds smaller than ``neighbours + 1`` points are returned unchanged.
+    """
+    from scipy.spatial import cKDTree
+
+    points = np.asarray(points, dtype=float)
+    if neighbours < 6 or len(points) <= neighbours:
+        return points.copy()
+    _, nearest = cKDTree(points).query(points, neighbours)
+    smoothed = np.empty_like(points)
+    for start in range(0, len(points), _CHUNK):
+        rows = slice(start, start + _CHUNK)
+        smoothed[rows] = _project(points[rows], points[nearest[rows]])
+    return smoothed
+
+
+def _project(points: np.ndarray, neighbourhoods: np.ndarray) -> np.ndarray:
+    centre = neighbourhoods.mean(axis=1)
+    offsets = neighbourhoods - centre[:, None]
+    _, axes = np.linalg.eigh(np.einsum("nki,nkj->nij", offsets, offsets))  # ascending: normal first
+    # Unitless coordinates (the neighbourhood's RMS radius is 1) keep the 6 x 6 normal equations well conditioned.
+    scale = np.sqrt(np.mean(np.sum(offsets ** 2, axis=2), axis=1)) + 1e-12
+    local = np.einsum("nki,nij->nkj", offsets, axes) / scale[:, None, None]  # columns: w, v, u
+    w, v, u = local[..., 0], local[..., 1], local[..., 2]
+    design = np.stack([u * u, u * v, v * v, u, v, np.ones_like(u)], axis=2)
+    normal_matrix = np.einsum("nki,nkj->nij", design, design) + 1e-9 * np.eye(6)
+    coefficients = np.linalg.solve(normal_matrix, np.einsum("nki,nk->ni", design, w)[..., None])[..., 0]
+    own = np.einsum("ni,nij->nj", points - centre, axes) / scale[:, None]
+    pw, pv, pu = own[:, 0], own[:, 1], own[:, 2]
+    height = np.einsum("ni,ni->n", coefficients, np.stack([pu * pu, pu * pv, pv * pv, pu, pv, np.ones_like(pu)], axis=1))
+    return points + ((height - pw) * scale)[:, None] * axes[:, :, 0]
