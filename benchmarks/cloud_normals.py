@@ -4,16 +4,16 @@ Usage: python benchmarks/cloud_normals.py [--dishes bowl,plate,PATH] [--up-axis 
        [--scan-noise 0,1] [--scan-seeds 1] [--smoothing 30,0] [--rules file,30]
 
 A dish's cloud saved without normals (the camera's points thinned to each of ``--points``, or every
-point it saw with 0) is read back as ``sponge plan --cloud FILE --segmented`` reads it, planned with
+point it saw with 0) is read back as ``sponge plan --cloud FILE --segmented`` reads it (smoothed
+onto quadrics of each of ``--smoothing`` neighbours where it is dense enough), planned with
 the bundled model (ILP, ``--confidence 0.9``, every reachable point) and executed on the dish
 (retries 2); the camera's own cloud, normals included, is the reference. ``--scan-noise`` adds the
 built-in bowl seen by a synthetic depth sensor (640 x 480, on a table, 2% outliers, that much depth
 noise in mm, at each of ``--scan-seeds``) and cut out of the scan as ``sponge plan --cloud SCAN``
-does, its points moved onto local quadrics of each of ``--smoothing`` neighbours (0: left as they
-are); the plan's points are moved back onto the bowl for the execution (pressed along the planned
-normals), so the coverage measures the plan, not the noise. Rules: ``file`` (what cloud files get:
-``cloud_io.estimate_normals``) and ``30`` (30 nearest within 12 mm, the rule before 2026-12-20).
-About a minute per plan; one thread.
+does, its points smoothed in the same way (0: left as they are). Smoothed points are moved back onto
+the dish for the execution (pressed along the planned normals), so the coverage measures the plan,
+not the noise. Rules: ``file`` (what cloud files get: ``cloud_io.estimate_normals``) and ``30`` (30
+nearest within 12 mm, the rule before 2026-12-20). About a minute per plan; one thread.
 """
 
 from __future__ import annotations
@@ -33,6 +33,7 @@ from sponge.perception import cloud_io
 from sponge.perception.camera import View, look
 from sponge.perception.density import at_density
 from sponge.perception.scan import ScanSpec, segment_scan
+from sponge.perception.smoothing import smoothed_if_dense
 from sponge.perception.synthetic import render_scan
 from sponge.plan.planner import PlanSettings, plan_coverage
 
@@ -69,6 +70,7 @@ def main() -> None:
     torch.set_num_threads(1)
     model = load_model("default")
     rules = [r for r in args.rules.split(",") if r]
+    smoothing = [int(k) for k in args.smoothing.split(",") if k]
     for name in [d for d in args.dishes.split(",") if d]:
         dish = resolve_dish(name, "z" if "." not in name else args.up_axis)
         view = look(dish)
@@ -76,18 +78,20 @@ def main() -> None:
         for count in [int(c) for c in args.points.split(",") if c]:
             points = view.points if count == 0 else view.cloud(count).points
             for rule in rules:
-                cloud_io.estimate_normals = RULES[rule]
-                read = cloud_io.view_from_points(points, camera_position=view.camera_position)
-                cloud_io.estimate_normals = RULES["file"]
-                print(f"{dish.name}, {len(points)} points without normals, rule {rule}: "
-                      f"{planned_and_executed(dish, read, model)}", flush=True)
+                for neighbours in smoothing:
+                    smoothed, how = smoothed_if_dense(points, neighbours)
+                    cloud_io.estimate_normals = RULES[rule]
+                    read = cloud_io.view_from_points(smoothed, camera_position=view.camera_position)
+                    cloud_io.estimate_normals = RULES["file"]
+                    print(f"{dish.name}, {len(points)} points without normals, rule {rule}, smoothing {how}: "
+                          f"{planned_and_executed(dish, read, model, on_dish=how.startswith("local"))}", flush=True)
     bowl = resolve_dish("bowl", "z")
     for noise in [float(n) for n in args.scan_noise.split(",") if n]:
         for seed in [int(s) for s in args.scan_seeds.split(",") if s]:
             points, pose = render_scan(bowl, eye=(0.15, -0.3, 0.5), width=640, height=480, noise=noise / 1000,
                                        outliers=0.02, seed=seed)
             for rule in rules:
-                for neighbours in [int(k) for k in args.smoothing.split(",") if k]:
+                for neighbours in smoothing:
                     cloud_io.estimate_normals = RULES[rule]
                     segmented = segment_scan(points, spec=ScanSpec(smoothing_neighbours=neighbours))
                     cloud_io.estimate_normals = RULES["file"]
@@ -97,7 +101,7 @@ def main() -> None:
                     world = View(v.points @ rotation.T + shift, v.normals @ rotation.T,
                                  rotation @ v.camera_position + shift)
                     print(f"bowl, scanned with {noise:g} mm noise (seed {seed}, {len(v.points)} points, table spread "
-                          f"{segmented.table_spread * 1000:.2f} mm), rule {rule}, smoothing {neighbours}: "
+                          f"{segmented.table_spread * 1000:.2f} mm), rule {rule}, smoothing {segmented.smoothing}: "
                           f"{planned_and_executed(bowl, world, model, on_dish=True)}", flush=True)
 
 if __name__ == "__main__":

@@ -83,3 +83,23 @@ def test_a_cloud_files_normals_are_the_cameras_at_its_density_and_nearer_them_wh
     assert np.percentile(ours_off, 99) < 0.7 * np.percentile(smoothed_off, 99)
     assert np.percentile(ours_off, 90) < np.percentile(smoothed_off, 90)
     assert np.all(np.sum(ours.normals * (ours.camera_position - ours.points), axis=1) > 0)
+
+
+def test_a_dense_noisy_cloud_file_is_smoothed_onto_the_dish(bowl, tmp_path):
+    import trimesh
+
+    from sponge.perception.cloud_io import read_cloud_view, view_from_points
+
+    view = look(bowl)
+    rays = view.points - view.camera_position
+    rays /= np.linalg.norm(rays, axis=1, keepdims=True)
+    noisy = view.points + rays * np.random.default_rng(0).normal(0, 0.001, (len(rays), 1))  # 1 mm along the rays
+    np.save(tmp_path / "noisy.npy", noisy)
+    read, source = read_cloud_view(tmp_path / "noisy.npy", camera_position=view.camera_position)
+    assert source["smoothing"] == "local quadrics of 30 neighbours"
+    query = trimesh.proximity.ProximityQuery(bowl.mesh)
+    before, after = np.abs(query.signed_distance(noisy)), np.abs(query.signed_distance(read.points))
+    assert np.median(after) < 0.5 * np.median(before)
+    # The rough surface's normals scatter (6 degrees off the exact ones, median); the smoothed one's 4.
+    rough = view_from_points(noisy, camera_position=view.camera_position)
+    assert np.median(_angles(read.normals, view.normals)) < 0.75 * np.median(_angles(rough.normals, view.normals))

@@ -546,8 +546,11 @@ def test_a_sparse_cloud_without_normals_is_planned_with_a_warning(capsys, tmp_pa
                      "--centres", "16", "--target", "0.3", "--out", str(out)])
         err = capsys.readouterr().err
         assert code == 0 and ("the cloud has no normals" in err) == warned, (name, err)
-        normals = json.loads((out / "plan.json").read_text())["dish"]["source"]["normals"]
-        assert normals == ("from the file" if name == "with_normals.npy" else "estimated")
+        source = json.loads((out / "plan.json").read_text())["dish"]["source"]
+        assert source["normals"] == ("from the file" if name == "with_normals.npy" else "estimated")
+        assert source["smoothing"] == {"points.npy": "none (too sparse: the 30 nearest reach 8.7 mm)",
+                                       "with_normals.npy": "none (the file's normals are used)",
+                                       "dense.npy": "local quadrics of 30 neighbours"}[name]
 
 
 def test_corrupt_cloud_files_are_one_line_errors_without_the_readers_chatter(capfd, tmp_path):

@@ -2,8 +2,8 @@
 
 Formats: ``.npy`` (N x 3 points, or N x 6 points + normals), ``.xyz``/``.txt`` (same columns, text),
 ``.ply``/``.pcd`` (Open3D). Metres, Z up (``up_axis`` turns other conventions). Normals missing from the
-file are estimated at the scale of the camera's (``estimate_normals``); all normals are oriented toward
-the camera position.
+file are estimated at the scale of the camera's (``estimate_normals``), after the points of a dense
+file are moved onto local quadrics (``smoothing``); all normals are oriented toward the camera position.
 """
 
 from __future__ import annotations
@@ -20,6 +20,7 @@ import numpy as np
 from sponge.exceptions import InputError
 from sponge.geometry.mesh_io import MAX_DISH_SIZE_M, up_axis_rotation
 from sponge.perception.camera import CameraSpec, PointCloud, View
+from sponge.perception.smoothing import smoothed_if_dense
 
 CLOUD_SUFFIXES = (".npy", ".xyz", ".txt", ".ply", ".pcd")
 # The built-in camera's views are dense (a point per pixel, ~1 mm apart), so the 30 neighbours its
@@ -104,6 +105,19 @@ def view_from_points(points: np.ndarray, normals: np.ndarray | None = None, came
     """
     import open3d as o3d
 
+    points = checked_points(points, normals)
+    eye = (np.array([*points[:, :2].mean(axis=0), points[:, 2].max() + camera.height]) if camera_position is None
+           else np.asarray(camera_position, dtype=float))
+    if normals is None:
+        normals = estimate_normals(points, camera.normal_neighbours)
+    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points))
+    cloud.normals = o3d.utility.Vector3dVector(normals)
+    cloud.orient_normals_towards_camera_location(eye)
+    return View(np.asarray(cloud.points).copy(), np.asarray(cloud.normals).copy(), eye)
+
+
+def checked_points(points: np.ndarray, normals: np.ndarray | None = None) -> np.ndarray:
+    """``points`` as floats, or an ``InputError`` saying why no plan can be made from them."""
     points = np.asarray(points, dtype=float)
     if len(points) == 0:
         raise InputError("the cloud is empty")
@@ -114,14 +128,7 @@ def view_from_points(points: np.ndarray, normals: np.ndarray | None = None, came
         raise InputError(f"the cloud is {size:.1f} units across: probably millimetres; scale it by 0.001")
     if len(points) < 64:
         raise InputError(f"the cloud has {len(points)} points; a plan needs at least 64")
-    eye = (np.array([*points[:, :2].mean(axis=0), points[:, 2].max() + camera.height]) if camera_position is None
-           else np.asarray(camera_position, dtype=float))
-    if normals is None:
-        normals = estimate_normals(points, camera.normal_neighbours)
-    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points))
-    cloud.normals = o3d.utility.Vector3dVector(normals)
-    cloud.orient_normals_towards_camera_location(eye)
-    return View(np.asarray(cloud.points).copy(), np.asarray(cloud.normals).copy(), eye)
+    return points
 
 
 def estimate_normals(points: np.ndarray, max_neighbours: int = 30, radius: float = NORMAL_RADIUS,
@@ -186,7 +193,11 @@ def read_cloud_view(path: str | Path, up_axis: str = "z", camera_position=None) 
     points, normals = read_points(path)
     points = points @ rotation.T
     normals = None if normals is None else normals @ rotation.T
+    smoothing = "none (the file's normals are used)"
+    if normals is None:  # points without normals are a sensor's, as it measured them: as a scan's
+        points, smoothing = smoothed_if_dense(checked_points(points))
     view = view_from_points(points, normals, camera_position)
     source = {"cloud_path": str(Path(path).resolve()), "sha256": hashlib.sha256(Path(path).read_bytes()).hexdigest(),
-              "up_axis": up_axis, "normals": "estimated" if normals is None else "from the file"}
+              "up_axis": up_axis, "normals": "estimated" if normals is None else "from the file",
+              "smoothing": smoothing}
     return view, source

@@ -17,7 +17,7 @@ import numpy as np
 from sponge.exceptions import InputError
 from sponge.perception.camera import PointCloud, View
 from sponge.perception.cloud_io import view_from_points
-from sponge.perception.smoothing import SMOOTHING_NEIGHBOURS, project_onto_local_quadrics
+from sponge.perception.smoothing import SMOOTHING_NEIGHBOURS, smoothed_if_dense
 
 
 @dataclasses.dataclass(frozen=True)
@@ -53,6 +53,7 @@ class SegmentedScan:
         view: The dish's points in the table frame, to be thinned to a cloud (``View.cloud``).
         scan_to_table: (4, 4) transform from the scan's frame to the table frame.
         counts: Points at each step: "scan", "voxels" (after thinning), "table", "dish".
+        smoothing: What smoothed the dish's points (``smoothing.smoothed_if_dense``), in words.
         table_spread: Robust spread (1.4826 x MAD, m) of the table's thinned points about its plane: the
             sensor's depth noise, less what the voxel grid averaged away.
     """
@@ -60,6 +61,7 @@ class SegmentedScan:
     view: View
     scan_to_table: np.ndarray
     counts: dict
+    smoothing: str
     table_spread: float
 
 
@@ -108,9 +110,9 @@ def segment_scan(points: np.ndarray, camera_position=(0.0, 0.0, 0.0), spec: Scan
     counts["dish"] = len(dish)
     scan_to_table = table_frame(normal, offset, dish)
     in_table = dish @ scan_to_table[:3, :3].T + scan_to_table[:3, 3]
-    in_table = project_onto_local_quadrics(in_table, spec.smoothing_neighbours)
+    in_table, smoothing = smoothed_if_dense(in_table, spec.smoothing_neighbours)
     eye = scan_to_table[:3, :3] @ camera + scan_to_table[:3, 3]
-    return SegmentedScan(view_from_points(in_table, None, eye), scan_to_table, counts, table_spread)
+    return SegmentedScan(view_from_points(in_table, None, eye), scan_to_table, counts, smoothing, table_spread)
 
 
 def table_frame(normal: np.ndarray, offset: float, dish: np.ndarray) -> np.ndarray:
@@ -144,11 +146,10 @@ def read_scan_view(path, camera_position=(0.0, 0.0, 0.0), crop=None) -> tuple[Vi
     from sponge.perception.cloud_io import read_points
 
     points, _ = read_points(path)  # a scene's normals are re-estimated on the dish alone
-    spec = ScanSpec(crop=None if crop is None else tuple(crop))
-    segmented = segment_scan(points, camera_position, spec)
+    segmented = segment_scan(points, camera_position, ScanSpec(crop=None if crop is None else tuple(crop)))
     source = {"cloud_path": str(Path(path).resolve()), "sha256": hashlib.sha256(Path(path).read_bytes()).hexdigest(),
               "scan_to_dish": np.round(segmented.scan_to_table, 9).tolist(),
               "camera_position": [float(v) for v in camera_position], "segmentation": segmented.counts,
               "table_spread_mm": round(segmented.table_spread * 1000, 3),
-              "smoothing": f"local quadrics of {spec.smoothing_neighbours} neighbours"}
+              "smoothing": segmented.smoothing}
     return segmented.view, source

@@ -5,6 +5,8 @@ surface; normals fitted to such points are rough, and the contact models learned
 surfaces. Projecting onto the neighbours' *plane* removes the noise but flattens a rim's lip; a
 quadric (height over the neighbours' tangent plane, to second order) keeps the curvature. Measured on
 scans of the built-in bowl (NOTES.md, 2026-12-24): the executed coverage rose at every noise level.
+In sparse clouds (a 4096-point bowl: the 30 nearest reach ~9 mm) the quadrics smooth over the rim and
+cost coverage, so ``smoothed_if_dense`` leaves those alone.
 """
 
 from __future__ import annotations
@@ -12,6 +14,9 @@ from __future__ import annotations
 import numpy as np
 
 SMOOTHING_NEIGHBOURS = 30
+# Median distance to the 30th neighbour: ~3.3 mm in the camera's views, ~5-6 mm in a scan's 2 mm grid
+# (both gained from the smoothing), ~9 mm in a 4096-point file of the bowl (lost).
+SMOOTHING_MAX_REACH = 0.007  # m
 _CHUNK = 20000  # points per batch: the (chunk, k, 6) design matrices stay under ~30 MB
 
 
@@ -33,6 +38,21 @@ def project_onto_local_quadrics(points: np.ndarray, neighbours: int = SMOOTHING_
         rows = slice(start, start + _CHUNK)
         smoothed[rows] = _project(points[rows], points[nearest[rows]])
     return smoothed
+
+
+def smoothed_if_dense(points: np.ndarray, neighbours: int = SMOOTHING_NEIGHBOURS,
+                      max_reach: float = SMOOTHING_MAX_REACH) -> tuple[np.ndarray, str]:
+    """``project_onto_local_quadrics`` where the median point's ``neighbours`` nearest lie within
+    ``max_reach``; else the points unchanged. Also says which, in words for a plan's record."""
+    from scipy.spatial import cKDTree
+
+    points = np.asarray(points, dtype=float)
+    if neighbours < 6 or len(points) <= neighbours:
+        return points.copy(), "none"
+    reach = float(np.median(cKDTree(points).query(points, [neighbours + 1])[0]))
+    if reach > max_reach:
+        return points.copy(), f"none (too sparse: the {neighbours} nearest reach {reach * 1000:.1f} mm)"
+    return project_onto_local_quadrics(points, neighbours), f"local quadrics of {neighbours} neighbours"
 
 
 def _project(points: np.ndarray, neighbourhoods: np.ndarray) -> np.ndarray:
