@@ -84,7 +84,7 @@ def main() -> None:
                     read = cloud_io.view_from_points(smoothed, camera_position=view.camera_position)
                     cloud_io.estimate_normals = RULES["file"]
                     print(f"{dish.name}, {len(points)} points without normals, rule {rule}, smoothing {how}: "
-                          f"{planned_and_executed(dish, read, model, on_dish=how.startswith("local"))}", flush=True)
+                          f"{planned_and_executed(dish, read, model, on_dish=how.startswith('local'))}", flush=True)
     bowl = resolve_dish("bowl", "z")
     for noise in [float(n) for n in args.scan_noise.split(",") if n]:
         for seed in [int(s) for s in args.scan_seeds.split(",") if s]:
