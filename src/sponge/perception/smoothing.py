@@ -68,5 +68,6 @@ def _project(points: np.ndarray, neighbourhoods: np.ndarray) -> np.ndarray:
     coefficients = np.linalg.solve(normal_matrix, np.einsum("nki,nk->ni", design, w)[..., None])[..., 0]
     own = np.einsum("ni,nij->nj", points - centre, axes) / scale[:, None]
     pw, pv, pu = own[:, 0], own[:, 1], own[:, 2]
-    height = np.einsum("ni,ni->n", coefficients, np.stack([pu * pu, pu * pv, pv * pv, pu, pv, np.ones_like(pu)], axis=1))
+    own_terms = np.stack([pu * pu, pu * pv, pv * pv, pu, pv, np.ones_like(pu)], axis=1)
+    height = np.einsum("ni,ni->n", coefficients, own_terms)
     return points + ((height - pw) * scale)[:, None] * axes[:, :, 0]
