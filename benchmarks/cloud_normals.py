@@ -64,7 +64,7 @@ def main() -> None:
     parser.add_argument("--points", default="4096,2048", help="points in each file; 0: every point the camera saw")
     parser.add_argument("--scan-noise", default="", help="depth noise of synthetic scans of the bowl (mm), e.g. 0,1")
     parser.add_argument("--scan-seeds", default="1", help="noise seeds of the scans")
-    parser.add_argument("--smoothing", default="30,0", help="neighbours of the scans' quadric smoothing; 0: none")
+    parser.add_argument("--smoothing", default="30,0", help="neighbours of the quadric smoothing of files and scans; 0: none")
     parser.add_argument("--rules", default="file,30")
     args = parser.parse_args()
     torch.set_num_threads(1)
@@ -103,6 +103,7 @@ def main() -> None:
                     print(f"bowl, scanned with {noise:g} mm noise (seed {seed}, {len(v.points)} points, table spread "
                           f"{segmented.table_spread * 1000:.2f} mm), rule {rule}, smoothing {segmented.smoothing}: "
                           f"{planned_and_executed(bowl, world, model, on_dish=True)}", flush=True)
+
 
 if __name__ == "__main__":
     main()
