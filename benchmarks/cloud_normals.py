@@ -1,19 +1,20 @@
 """Plans from point clouds without normals, executed in the physics: how much the estimated normals cost.
 
 Usage: python benchmarks/cloud_normals.py [--dishes bowl,plate,PATH] [--up-axis y] [--points 4096,2048]
-       [--scan-noise 0,1] [--scan-seeds 1] [--smoothing 30,0] [--rules file,30]
+       [--scan-noise 0,1] [--scan-seeds 1] [--scan-dishes bowl,PATH] [--smoothing 30,0] [--rules file,30]
 
 A dish's cloud saved without normals (the camera's points thinned to each of ``--points``, or every
 point it saw with 0) is read back as ``sponge plan --cloud FILE --segmented`` reads it (smoothed
-onto quadrics of each of ``--smoothing`` neighbours where it is dense enough), planned with
-the bundled model (ILP, ``--confidence 0.9``, every reachable point) and executed on the dish
-(retries 2); the camera's own cloud, normals included, is the reference. ``--scan-noise`` adds the
-built-in bowl seen by a synthetic depth sensor (640 x 480, on a table, 2% outliers, that much depth
-noise in mm, at each of ``--scan-seeds``) and cut out of the scan as ``sponge plan --cloud SCAN``
-does, its points smoothed in the same way (0: left as they are). Smoothed points are moved back onto
-the dish for the execution (pressed along the planned normals), so the coverage measures the plan,
-not the noise. Rules: ``file`` (what cloud files get: ``cloud_io.estimate_normals``) and ``30`` (30
-nearest within 12 mm, the rule before 2026-12-20). About a minute per plan; one thread.
+onto quadrics of each of ``--smoothing`` neighbours where it is dense enough), planned with the
+bundled model (ILP, ``--confidence 0.9``, every reachable point) and executed on the dish (retries
+2); the camera's own cloud, normals included, is the reference. ``--scan-noise`` adds
+``--scan-dishes`` (the built-in bowl by default) seen by a synthetic depth sensor (640 x 480, on a
+table, 2% outliers, that much depth noise in mm, at each of ``--scan-seeds``) and cut out of the
+scan as ``sponge plan --cloud SCAN`` does, its points smoothed in the same way (0: left as they
+are). Smoothed points are moved back onto the dish for the execution (pressed along the planned
+normals), so the coverage measures the plan, not the noise. Rules: ``file`` (what cloud files get:
+``cloud_io.estimate_normals``) and ``30`` (30 nearest within 12 mm, the rule before 2026-12-20).
+About a minute per plan; one thread.
 """
 
 from __future__ import annotations
@@ -62,9 +63,11 @@ def main() -> None:
     parser.add_argument("--dishes", default="bowl")
     parser.add_argument("--up-axis", default="z")
     parser.add_argument("--points", default="4096,2048", help="points in each file; 0: every point the camera saw")
-    parser.add_argument("--scan-noise", default="", help="depth noise of synthetic scans of the bowl (mm), e.g. 0,1")
+    parser.add_argument("--scan-noise", default="", help="depth noise of synthetic scans (mm), e.g. 0,1")
     parser.add_argument("--scan-seeds", default="1", help="noise seeds of the scans")
-    parser.add_argument("--smoothing", default="30,0", help="neighbours of the quadric smoothing of files and scans; 0: none")
+    parser.add_argument("--scan-dishes", default="bowl", help="dishes scanned: built-in names or mesh paths")
+    parser.add_argument("--smoothing", default="30,0",
+                        help="neighbours of the quadric smoothing of files and scans; 0: none")
     parser.add_argument("--rules", default="file,30")
     args = parser.parse_args()
     torch.set_num_threads(1)
@@ -85,10 +88,11 @@ def main() -> None:
                     cloud_io.estimate_normals = RULES["file"]
                     print(f"{dish.name}, {len(points)} points without normals, rule {rule}, smoothing {how}: "
                           f"{planned_and_executed(dish, read, model, on_dish=how.startswith('local'))}", flush=True)
-    bowl = resolve_dish("bowl", "z")
-    for noise in [float(n) for n in args.scan_noise.split(",") if n]:
+    scanned = [resolve_dish(name, "z" if "." not in name else args.up_axis)
+               for name in args.scan_dishes.split(",") if name and args.scan_noise]
+    for dish, noise in [(d, float(n)) for d in scanned for n in args.scan_noise.split(",") if n]:
         for seed in [int(s) for s in args.scan_seeds.split(",") if s]:
-            points, pose = render_scan(bowl, eye=(0.15, -0.3, 0.5), width=640, height=480, noise=noise / 1000,
+            points, pose = render_scan(dish, eye=(0.15, -0.3, 0.5), width=640, height=480, noise=noise / 1000,
                                        outliers=0.02, seed=seed)
             for rule in rules:
                 for neighbours in smoothing:
@@ -100,10 +104,10 @@ def main() -> None:
                     v = segmented.view
                     world = View(v.points @ rotation.T + shift, v.normals @ rotation.T,
                                  rotation @ v.camera_position + shift)
-                    print(f"bowl, scanned with {noise:g} mm noise (seed {seed}, {len(v.points)} points, table spread "
-                          f"{segmented.table_spread * 1000:.2f} mm), rule {rule}, smoothing {segmented.smoothing}: "
-                          f"{planned_and_executed(bowl, world, model, on_dish=True)}", flush=True)
-
+                    print(f"{dish.name}, scanned with {noise:g} mm noise (seed {seed}, {len(v.points)} points, "
+                          f"table spread {segmented.table_spread * 1000:.2f} mm), rule {rule}, "
+                          f"smoothing {segmented.smoothing}: {planned_and_executed(dish, world, model, on_dish=True)}",
+                          flush=True)
 
 if __name__ == "__main__":
     main()
