@@ -28,6 +28,7 @@ import torch
 import trimesh
 
 from sponge.check.execute import execute
+from sponge.geometry.dishes import place_dish
 from sponge.geometry.mesh_io import resolve_dish
 from sponge.model.nets import load_model
 from sponge.perception import cloud_io
@@ -46,6 +47,12 @@ def thirty_nearest(points, *_, **__):
 
 
 RULES = {"file": cloud_io.estimate_normals, "30": thirty_nearest}
+
+
+def standing_on_the_table(dish):
+    """The dish with its lowest point at z = 0, where the synthetic scan's table top is (a mesh
+    file's origin may be its centre: the YCB bowl's lower half would sink into the table)."""
+    return place_dish(dish, 0.0, (0.0, 0.0, -float(dish.mesh.bounds[0, 2])))
 
 
 def planned_and_executed(dish, view: View, model, on_dish: bool = False) -> str:
@@ -88,7 +95,7 @@ def main() -> None:
                     cloud_io.estimate_normals = RULES["file"]
                     print(f"{dish.name}, {len(points)} points without normals, rule {rule}, smoothing {how}: "
                           f"{planned_and_executed(dish, read, model, on_dish=how.startswith('local'))}", flush=True)
-    scanned = [resolve_dish(name, "z" if "." not in name else args.up_axis)
+    scanned = [standing_on_the_table(resolve_dish(name, "z" if "." not in name else args.up_axis))
                for name in args.scan_dishes.split(",") if name and args.scan_noise]
     for dish, noise in [(d, float(n)) for d in scanned for n in args.scan_noise.split(",") if n]:
         for seed in [int(s) for s in args.scan_seeds.split(",") if s]:
