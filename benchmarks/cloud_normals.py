@@ -2,6 +2,7 @@
 
 Usage: python benchmarks/cloud_normals.py [--dishes bowl,plate,PATH] [--up-axis y] [--points 4096,2048]
        [--scan-noise 0,1] [--scan-seeds 1] [--scan-dishes bowl,PATH] [--smoothing 30,0] [--rules file,30]
+       [--onto-dish nearest|ray]
 
 A dish's cloud saved without normals (the camera's points thinned to each of ``--points``, or every
 point it saw with 0) is read back as ``sponge plan --cloud FILE --segmented`` reads it (smoothed
@@ -12,7 +13,9 @@ bundled model (ILP, ``--confidence 0.9``, every reachable point) and executed on
 table, 2% outliers, that much depth noise in mm, at each of ``--scan-seeds``) and cut out of the
 scan as ``sponge plan --cloud SCAN`` does, its points smoothed in the same way (0: left as they
 are). Smoothed points are moved back onto the dish for the execution (pressed along the planned
-normals), so the coverage measures the plan, not the noise. Rules: ``file`` (what cloud files get:
+normals), so the coverage measures the plan, not the noise: to the nearest surface point, or with
+``--onto-dish ray`` along the sensor's ray (right for thin walls, where the nearest point may lie
+on the wall's far side). Rules: ``file`` (what cloud files get:
 ``cloud_io.estimate_normals``) and ``30`` (30 nearest within 12 mm, the rule before 2026-12-20).
 About a minute per plan; one thread.
 """
@@ -47,6 +50,7 @@ def thirty_nearest(points, *_, **__):
 
 
 RULES = {"file": cloud_io.estimate_normals, "30": thirty_nearest}
+ONTO_DISH = "nearest"  # --onto-dish
 
 
 def standing_on_the_table(dish):
@@ -55,10 +59,28 @@ def standing_on_the_table(dish):
     return place_dish(dish, 0.0, (0.0, 0.0, -float(dish.mesh.bounds[0, 2])))
 
 
+def along_the_rays(dish, points: np.ndarray, eye: np.ndarray) -> np.ndarray:
+    """Each point moved to where the ray from ``eye`` through it first meets the dish (the surface the
+    sensor saw there; the nearest surface point may lie behind a thin wall), else to the nearest."""
+    scene = o3d.t.geometry.RaycastingScene()
+    scene.add_triangles(o3d.core.Tensor(np.asarray(dish.mesh.vertices, np.float32)),
+                        o3d.core.Tensor(np.asarray(dish.mesh.faces, np.uint32)))
+    rays = points - eye
+    rays /= np.linalg.norm(rays, axis=1, keepdims=True)
+    origins = np.broadcast_to(eye, rays.shape)
+    t = scene.cast_rays(o3d.core.Tensor(np.concatenate([origins, rays], axis=1).astype(np.float32)))["t_hit"].numpy()
+    moved = np.asarray(trimesh.proximity.closest_point(dish.mesh, points)[0])
+    hit = np.isfinite(t)
+    moved[hit] = eye + rays[hit] * t[hit, None]
+    return moved
+
+
 def planned_and_executed(dish, view: View, model, on_dish: bool = False) -> str:
     cloud = at_density(view.cloud, 2048, model.spacing_range)
     plan = plan_coverage(cloud, model, PlanSettings(planner="ilp", confidence=0.9, target=None), sponge=model.sponge)
-    if on_dish:
+    if on_dish and ONTO_DISH == "ray":
+        cloud = dataclasses.replace(cloud, points=along_the_rays(dish, cloud.points, view.camera_position))
+    elif on_dish:
         cloud = dataclasses.replace(cloud, points=np.asarray(trimesh.proximity.closest_point(dish.mesh, cloud.points)[0]))
     run = execute(dish, cloud, plan.indices, plan.yaws, model.sponge, retries=2)
     return (f"{len(plan):4d} presses, predicted {plan.coverage:.2%}, executed {run.coverage:.2%}, "
@@ -76,7 +98,11 @@ def main() -> None:
     parser.add_argument("--smoothing", default="30,0",
                         help="neighbours of the quadric smoothing of files and scans; 0: none")
     parser.add_argument("--rules", default="file,30")
+    parser.add_argument("--onto-dish", choices=("nearest", "ray"), default="nearest",
+                        help="how smoothed or scanned points go back onto the dish for the execution")
     args = parser.parse_args()
+    global ONTO_DISH
+    ONTO_DISH = args.onto_dish
     torch.set_num_threads(1)
     model = load_model("default")
     rules = [r for r in args.rules.split(",") if r]
