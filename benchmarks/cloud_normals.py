@@ -15,9 +15,8 @@ scan as ``sponge plan --cloud SCAN`` does, its points smoothed in the same way (
 are). Smoothed points are moved back onto the dish for the execution (pressed along the planned
 normals), so the coverage measures the plan, not the noise: to the nearest surface point, or with
 ``--onto-dish ray`` along the sensor's ray (right for thin walls, where the nearest point may lie
-on the wall's far side). Rules: ``file`` (what cloud files get:
-``cloud_io.estimate_normals``) and ``30`` (30 nearest within 12 mm, the rule before 2026-12-20).
-About a minute per plan; one thread.
+on the wall's far side). Rules: ``file`` (what cloud files get: ``cloud_io.estimate_normals``) and
+``30`` (30 nearest within 12 mm, the rule before 2026-12-20). About a minute per plan; one thread.
 """
 
 from __future__ import annotations
@@ -50,7 +49,6 @@ def thirty_nearest(points, *_, **__):
 
 
 RULES = {"file": cloud_io.estimate_normals, "30": thirty_nearest}
-ONTO_DISH = "nearest"  # --onto-dish
 
 
 def standing_on_the_table(dish):
@@ -75,12 +73,14 @@ def along_the_rays(dish, points: np.ndarray, eye: np.ndarray) -> np.ndarray:
     return moved
 
 
-def planned_and_executed(dish, view: View, model, on_dish: bool = False) -> str:
+def planned_and_executed(dish, view: View, model, onto_dish: str | None = None) -> str:
+    """Plan ``view`` and execute it on ``dish``; ``onto_dish`` ("nearest" or "ray") first moves the
+    plan's points back onto the dish, None presses them where they are."""
     cloud = at_density(view.cloud, 2048, model.spacing_range)
     plan = plan_coverage(cloud, model, PlanSettings(planner="ilp", confidence=0.9, target=None), sponge=model.sponge)
-    if on_dish and ONTO_DISH == "ray":
+    if onto_dish == "ray":
         cloud = dataclasses.replace(cloud, points=along_the_rays(dish, cloud.points, view.camera_position))
-    elif on_dish:
+    elif onto_dish == "nearest":
         cloud = dataclasses.replace(cloud, points=np.asarray(trimesh.proximity.closest_point(dish.mesh, cloud.points)[0]))
     run = execute(dish, cloud, plan.indices, plan.yaws, model.sponge, retries=2)
     return (f"{len(plan):4d} presses, predicted {plan.coverage:.2%}, executed {run.coverage:.2%}, "
@@ -101,8 +101,6 @@ def main() -> None:
     parser.add_argument("--onto-dish", choices=("nearest", "ray"), default="nearest",
                         help="how smoothed or scanned points go back onto the dish for the execution")
     args = parser.parse_args()
-    global ONTO_DISH
-    ONTO_DISH = args.onto_dish
     torch.set_num_threads(1)
     model = load_model("default")
     rules = [r for r in args.rules.split(",") if r]
@@ -119,8 +117,9 @@ def main() -> None:
                     cloud_io.estimate_normals = RULES[rule]
                     read = cloud_io.view_from_points(smoothed, camera_position=view.camera_position)
                     cloud_io.estimate_normals = RULES["file"]
+                    onto_dish = args.onto_dish if how.startswith("local") else None  # unsmoothed: on the dish
                     print(f"{dish.name}, {len(points)} points without normals, rule {rule}, smoothing {how}: "
-                          f"{planned_and_executed(dish, read, model, on_dish=how.startswith('local'))}", flush=True)
+                          f"{planned_and_executed(dish, read, model, onto_dish)}", flush=True)
     scanned = [standing_on_the_table(resolve_dish(name, "z" if "." not in name else args.up_axis))
                for name in args.scan_dishes.split(",") if name and args.scan_noise]
     for dish, noise in [(d, float(n)) for d in scanned for n in args.scan_noise.split(",") if n]:
@@ -139,8 +138,9 @@ def main() -> None:
                                  rotation @ v.camera_position + shift)
                     print(f"{dish.name}, scanned with {noise:g} mm noise (seed {seed}, {len(v.points)} points, "
                           f"table spread {segmented.table_spread * 1000:.2f} mm), rule {rule}, "
-                          f"smoothing {segmented.smoothing}: {planned_and_executed(dish, world, model, on_dish=True)}",
-                          flush=True)
+                          f"smoothing {segmented.smoothing}: "
+                          f"{planned_and_executed(dish, world, model, args.onto_dish)}", flush=True)
+
 
 if __name__ == "__main__":
     main()

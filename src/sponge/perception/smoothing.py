@@ -32,12 +32,7 @@ def project_onto_local_quadrics(points: np.ndarray, neighbours: int = SMOOTHING_
     points = np.asarray(points, dtype=float)
     if neighbours < 6 or len(points) <= neighbours:
         return points.copy()
-    _, nearest = cKDTree(points).query(points, neighbours)
-    smoothed = np.empty_like(points)
-    for start in range(0, len(points), _CHUNK):
-        rows = slice(start, start + _CHUNK)
-        smoothed[rows] = _project(points[rows], points[nearest[rows]])
-    return smoothed
+    return _projected(points, cKDTree(points).query(points, neighbours)[1])
 
 
 def smoothed_if_dense(points: np.ndarray, neighbours: int = SMOOTHING_NEIGHBOURS,
@@ -49,10 +44,20 @@ def smoothed_if_dense(points: np.ndarray, neighbours: int = SMOOTHING_NEIGHBOURS
     points = np.asarray(points, dtype=float)
     if neighbours < 6 or len(points) <= neighbours:
         return points.copy(), "none"
-    reach = float(np.median(cKDTree(points).query(points, [neighbours + 1])[0]))
+    distances, nearest = cKDTree(points).query(points, neighbours + 1)  # itself and its neighbours
+    reach = float(np.median(distances[:, -1]))
     if reach > max_reach:
         return points.copy(), f"none (too sparse: the {neighbours} nearest reach {reach * 1000:.1f} mm)"
-    return project_onto_local_quadrics(points, neighbours), f"local quadrics of {neighbours} neighbours"
+    return _projected(points, nearest[:, :neighbours]), f"local quadrics of {neighbours} neighbours"
+
+
+def _projected(points: np.ndarray, nearest: np.ndarray) -> np.ndarray:
+    """``points`` onto the quadrics of their ``nearest`` (N, k) indices, a chunk at a time."""
+    smoothed = np.empty_like(points)
+    for start in range(0, len(points), _CHUNK):
+        rows = slice(start, start + _CHUNK)
+        smoothed[rows] = _project(points[rows], points[nearest[rows]])
+    return smoothed
 
 
 def _project(points: np.ndarray, neighbourhoods: np.ndarray) -> np.ndarray:
