@@ -2,7 +2,8 @@
 
 Steps (Open3D): drop non-finite points, optionally crop, thin to a voxel grid, find the table as the
 largest plane (RANSAC), keep what stands above it, remove statistical outliers, keep the largest
-cluster (DBSCAN), and express it in the *table frame*: origin on the table under the dish, Z along
+cluster (DBSCAN), add back the dish's floor where the table's plane took it (``dish_floor``), and
+express it in the *table frame*: origin on the table under the dish, Z along
 the table's normal toward the camera, X along the sensor's x axis laid on the table. The dish's
 points are moved onto local quadrics (``smoothing``: the sensor's noise off them), normals estimated
 and oriented toward the camera (a ``View``), and the cloud is thinned to N points.
@@ -30,6 +31,7 @@ class ScanSpec:
         min_height: Points closer than this above the table belong to it.
         outlier_neighbours, outlier_std: Statistical outlier removal.
         cluster_eps, min_cluster_points: DBSCAN.
+        floor_eps: DBSCAN distance that joins the table's points into pieces (``dish_floor``).
         smoothing_neighbours: Neighbours of each dish point's quadric fit (0: no smoothing).
         crop: (xmin, ymin, zmin, xmax, ymax, zmax) box in the scan's frame, applied first.
     """
@@ -41,6 +43,7 @@ class ScanSpec:
     outlier_std: float = 2.0
     cluster_eps: float = 0.012
     min_cluster_points: int = 30
+    floor_eps: float = 0.006
     smoothing_neighbours: int = SMOOTHING_NEIGHBOURS
     crop: tuple | None = None
 
@@ -52,7 +55,8 @@ class SegmentedScan:
     Attributes:
         view: The dish's points in the table frame, to be thinned to a cloud (``View.cloud``).
         scan_to_table: (4, 4) transform from the scan's frame to the table frame.
-        counts: Points at each step: "scan", "voxels" (after thinning), "table", "dish".
+        counts: Points at each step: "scan", "voxels" (after thinning), "table", "dish" (the floor
+            included), "floor" (the dish's points the table's plane took: ``dish_floor``).
         smoothing: What smoothed the dish's points (``smoothing.smoothed_if_dense``), in words.
         table_spread: Robust spread (1.4826 x MAD, m) of the table's thinned points about its plane: the
             sensor's depth noise, less what the voxel grid averaged away.
@@ -107,12 +111,47 @@ def segment_scan(points: np.ndarray, camera_position=(0.0, 0.0, 0.0), spec: Scan
         raise InputError("no dish found on the table: no cluster of points stands on it")
     biggest = np.bincount(labels[labels >= 0]).argmax()
     dish = np.asarray(above.points)[labels == biggest]
-    counts["dish"] = len(dish)
+    floor = dish_floor(xyz[np.abs(height) <= spec.min_height], dish, table_frame(normal, offset, dish), spec)
+    dish = np.concatenate([dish, floor])
+    counts["dish"], counts["floor"] = len(dish), len(floor)
     scan_to_table = table_frame(normal, offset, dish)
     in_table = dish @ scan_to_table[:3, :3].T + scan_to_table[:3, 3]
     in_table, smoothing = smoothed_if_dense(in_table, spec.smoothing_neighbours)
     eye = scan_to_table[:3, :3] @ camera + scan_to_table[:3, 3]
     return SegmentedScan(view_from_points(in_table, None, eye), scan_to_table, counts, smoothing, table_spread)
+
+
+def dish_floor(level: np.ndarray, dish: np.ndarray, scan_to_table: np.ndarray, spec: ScanSpec = ScanSpec()) -> np.ndarray:
+    """The points among ``level`` (scan points within ``min_height`` of the table) that are the dish's floor.
+
+    A dish's floor may lie closer to the table than ``min_height`` (the YCB bowl's 2 mm, the built-in
+    dishes' 4 mm), and then the table's plane takes it. But the dish hides the table under itself:
+    the table's points split into pieces (DBSCAN at ``floor_eps``) and a piece lying inside the
+    dish's outline on the table, cut off from the table around it, is floor seen through the dish's
+    opening. Table seen under an overhanging rim stays joined to the rest of the table. A ring on
+    the table would pass the table in its hole off as floor.
+    """
+    import open3d as o3d
+    from scipy.spatial import ConvexHull, Delaunay
+
+    if len(level) == 0:
+        return level
+    to_plane = scan_to_table[:2, :3]
+    outline = dish @ to_plane.T + scan_to_table[:2, 3]
+    flat = level @ to_plane.T + scan_to_table[:2, 3]
+    margin = 3 * spec.floor_eps  # enough of the table around the dish to join its pieces there
+    near = np.all((flat >= outline.min(axis=0) - margin) & (flat <= outline.max(axis=0) + margin), axis=1)
+    if near.sum() < spec.min_cluster_points:
+        return level[:0]
+    pieces = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(level[near]))
+    labels = np.asarray(pieces.cluster_dbscan(spec.floor_eps, 5))
+    inside = Delaunay(outline[ConvexHull(outline).vertices]).find_simplex(flat[near]) >= 0
+    floor = np.zeros(len(labels), dtype=bool)
+    for label in np.unique(labels[labels >= 0]):
+        piece = labels == label
+        if piece.sum() >= spec.min_cluster_points and inside[piece].mean() > 0.95:
+            floor |= piece & inside
+    return level[near][floor]
 
 
 def table_frame(normal: np.ndarray, offset: float, dish: np.ndarray) -> np.ndarray:
