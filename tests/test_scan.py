@@ -51,6 +51,24 @@ def test_smoothing_takes_the_sensor_noise_off_the_dish_and_the_table_measures_it
     assert segment_scan(clean).table_spread < 0.00005
 
 
+@pytest.mark.parametrize("name, eye", [("bowl", (0.15, -0.3, 0.5)), ("bowl", (0.4, -0.25, 0.25)),
+                                       ("plate", (0.15, -0.3, 0.5))])
+def test_the_dish_floor_the_table_took_is_added_back(name, eye):
+    # The built-in dishes' floors lie 4 mm above the table, under the 5 mm that counts as table. From
+    # the low view the table is also seen under the bowl's rim, inside its outline: that stays table.
+    dish = make_dish(name)
+    points, pose = render_scan(dish, eye=eye, noise=0.001, outliers=0.02, seed=1)
+    seg = segment_scan(points)
+    low = seg.view.points[seg.view.points[:, 2] < ScanSpec().min_height]
+    assert len(low) >= seg.counts["floor"] > (50 if eye[2] < 0.3 else 500)
+    table_to_scan = np.linalg.inv(seg.scan_to_table)
+    world = (low @ table_to_scan[:3, :3].T + table_to_scan[:3, 3]) @ pose[:3, :3].T + pose[:3, 3]
+    assert np.abs(trimesh.proximity.ProximityQuery(dish.mesh).signed_distance(world)).max() < 0.003
+    assert np.hypot(world[:, 0], world[:, 1]).max() < (0.055 if name == "bowl" else 0.08)  # inside the foot
+    without = segment_scan(points, spec=ScanSpec(floor_eps=1e-6))  # every point its own piece: none kept
+    assert without.counts["floor"] == 0 and without.counts["dish"] == seg.counts["dish"] - seg.counts["floor"]
+
+
 def test_plan_from_a_scan_covers_the_dish(tmp_path, bowl_scan):
     import open3d as o3d
 
