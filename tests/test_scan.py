@@ -81,7 +81,8 @@ def test_plan_from_a_scan_covers_the_dish(tmp_path, bowl_scan):
     record = read_plan(out / "plan.json")
     assert record["summary"]["predicted_coverage"] >= 0.95
     assert np.asarray(record["dish"]["source"]["scan_to_dish"]).shape == (4, 4)
-    assert record["dish"]["source"]["segmentation"]["dish"] > 1000
+    counts = record["dish"]["source"]["segmentation"]
+    assert counts["dish"] > counts["floor"] > 300  # the bowl's floor, 4 mm above the table
     assert 0.5 < record["dish"]["source"]["table_spread_mm"] < 1.0
     assert record["dish"]["source"]["smoothing"] == "local quadrics of 30 neighbours"
 
