@@ -3,10 +3,10 @@
 Steps (Open3D): drop non-finite points, optionally crop, thin to a voxel grid, find the table as the
 largest plane (RANSAC), keep what stands above it, remove statistical outliers, keep the largest
 cluster (DBSCAN), add back the dish's floor where the table's plane took it (``dish_floor``), and
-express it in the *table frame*: origin on the table under the dish, Z along
-the table's normal toward the camera, X along the sensor's x axis laid on the table. The dish's
-points are moved onto local quadrics (``smoothing``: the sensor's noise off them), normals estimated
-and oriented toward the camera (a ``View``), and the cloud is thinned to N points.
+express it in the *table frame*: origin on the table under the dish, Z along the table's normal
+toward the camera, X along the sensor's x axis laid on the table. The dish's points are moved onto
+local quadrics (``smoothing``: the sensor's noise off them), normals estimated and oriented toward
+the camera (a ``View``), and the cloud is thinned to N points.
 """
 
 from __future__ import annotations
