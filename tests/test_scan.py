@@ -5,7 +5,7 @@ import trimesh
 
 from sponge.cli import main
 from sponge.geometry.dishes import make_dish
-from sponge.perception.scan import ScanSpec, segment_scan
+from sponge.perception.scan import ScanSpec, segment_scan, table_plane
 from sponge.perception.synthetic import render_scan
 from sponge.plan.plan_file import read_plan
 
@@ -49,6 +49,23 @@ def test_smoothing_takes_the_sensor_noise_off_the_dish_and_the_table_measures_it
     assert 0.0005 < smoothed.table_spread < 0.001
     clean, _ = render_scan(dish, eye=(0.15, -0.3, 0.5), noise=0.0, outliers=0.02, seed=1)
     assert segment_scan(clean).table_spread < 0.00005
+
+
+def test_the_table_plane_is_found_under_clutter_and_again_for_the_same_seed():
+    rng = np.random.default_rng(3)
+    truth = np.array([0.1, -0.05, -1.0]) / np.linalg.norm([0.1, -0.05, -1.0])  # z = 0.1 x - 0.05 y + 0.5
+    xy = rng.uniform(-0.3, 0.3, (20000, 2))
+    table = np.column_stack([xy, 0.1 * xy[:, 0] - 0.05 * xy[:, 1] + 0.5 + rng.normal(0, 0.001, len(xy))])
+    box = table[:5000] + truth * -rng.uniform(0.01, 0.1, (5000, 1))  # stands on the table, off its plane
+    points = np.vstack([table, box, rng.uniform(table.min(axis=0), table.max(axis=0), (1000, 3))])
+    normal, offset, inliers = table_plane(points, 0.004, seed=0)
+    normal, offset = (normal, offset) if normal @ truth > 0 else (-normal, -offset)
+    assert np.degrees(np.arccos(min(1.0, normal @ truth))) < 0.1
+    assert abs(offset - (-0.5 * truth[2])) < 0.0002
+    assert np.isin(np.arange(20000), inliers).mean() > 0.99  # nearly all the table (noise 1 mm, band 4 mm)
+    assert np.isin(np.arange(20000, 25000), inliers).mean() < 0.05  # and little of the box
+    again = table_plane(points, 0.004, seed=0)
+    assert np.array_equal(again[2], inliers) and np.array_equal(np.abs(again[0]), np.abs(normal))
 
 
 @pytest.mark.parametrize("name, eye", [("bowl", (0.15, -0.3, 0.5)), ("bowl", (0.4, -0.25, 0.25)),

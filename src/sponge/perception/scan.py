@@ -1,12 +1,13 @@
 """From a raw depth scan of a scene to the dish's point cloud, in a frame standing on the table.
 
-Steps (Open3D): drop non-finite points, optionally crop, thin to a voxel grid, find the table as the
-largest plane (RANSAC), keep what stands above it, remove statistical outliers, keep the largest
-cluster (DBSCAN), add back the dish's floor where the table's plane took it (``dish_floor``), and
-express it in the *table frame*: origin on the table under the dish, Z along the table's normal
-toward the camera, X along the sensor's x axis laid on the table. The dish's points are moved onto
-local quadrics (``smoothing``: the sensor's noise off them), normals estimated and oriented toward
-the camera (a ``View``), and the cloud is thinned to N points.
+Steps (Open3D but for the plane): drop non-finite points, optionally crop, thin to a voxel grid,
+find the table as the largest plane (seeded RANSAC, ``table_plane``), keep what stands above it,
+remove statistical outliers, keep the largest cluster (DBSCAN), add back the dish's floor where the
+table's plane took it (``dish_floor``), and express it in the *table frame*: origin on the table
+under the dish, Z along the table's normal toward the camera, X along the sensor's x axis laid on
+the table. The dish's points are moved onto local quadrics (``smoothing``: the sensor's noise off
+them), normals estimated and oriented toward the camera (a ``View``), and the cloud is thinned to N
+points.
 """
 
 from __future__ import annotations
@@ -84,13 +85,10 @@ def segment_scan(points: np.ndarray, camera_position=(0.0, 0.0, 0.0), spec: Scan
         raise InputError(f"the scan has {len(points)} usable points (after the crop); it needs a few thousand")
     if np.max(points.max(axis=0) - points.min(axis=0)) > 20:
         raise InputError("the scan spans more than 20 units: probably millimetres; scale it by 0.001")
-    o3d.utility.random.seed(seed)
     cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points)).voxel_down_sample(spec.voxel)
     counts["voxels"] = len(cloud.points)
-    plane, inliers = cloud.segment_plane(spec.plane_distance, 3, 1000)
-    normal, offset = np.asarray(plane[:3]), float(plane[3])
-    scale = np.linalg.norm(normal)
-    normal, offset = normal / scale, offset / scale
+    xyz = np.asarray(cloud.points)
+    normal, offset, inliers = table_plane(xyz, spec.plane_distance, seed)
     camera = np.asarray(camera_position, dtype=float)
     if normal @ camera + offset < 0:  # the table's normal points toward the camera
         normal, offset = -normal, -offset
@@ -98,7 +96,6 @@ def segment_scan(points: np.ndarray, camera_position=(0.0, 0.0, 0.0), spec: Scan
     if len(inliers) < 0.1 * len(cloud.points):
         raise InputError("no table plane found in the scan (the largest plane holds under 10% of the points); "
                          "crop the scan to the table and the dish (--crop)")
-    xyz = np.asarray(cloud.points)
     height = xyz @ normal + offset
     on_table = height[inliers]
     table_spread = 1.4826 * float(np.median(np.abs(on_table - np.median(on_table))))
@@ -119,6 +116,38 @@ def segment_scan(points: np.ndarray, camera_position=(0.0, 0.0, 0.0), spec: Scan
     in_table, smoothing = smoothed_if_dense(in_table, spec.smoothing_neighbours)
     eye = scan_to_table[:3, :3] @ camera + scan_to_table[:3, 3]
     return SegmentedScan(view_from_points(in_table, None, eye), scan_to_table, counts, smoothing, table_spread)
+
+
+def table_plane(xyz: np.ndarray, distance: float, seed: int = 0, hypotheses: int = 1000,
+                probe: int = 4096) -> tuple[np.ndarray, float, np.ndarray]:
+    """The largest plane among ``xyz``: (unit normal, offset, inlier indices), the same for the same seed.
+
+    RANSAC: ``hypotheses`` planes through random point triples, scored by their inliers (within
+    ``distance``) among ``probe`` random points; the best is then fitted by least squares to its
+    inliers among all the points until they stop changing. Open3D's ``segment_plane`` is not used:
+    it draws its samples across threads, so on a loaded machine the same scan and seed gave another
+    table (250 of 60 000 inliers apart) and another plan.
+    """
+    rng = np.random.default_rng(seed)
+    sample = xyz[rng.choice(len(xyz), min(probe, len(xyz)), replace=False)]
+    triples = sample[rng.integers(0, len(sample), (hypotheses, 3))]
+    normals = np.cross(triples[:, 1] - triples[:, 0], triples[:, 2] - triples[:, 0])
+    lengths = np.linalg.norm(normals, axis=1)
+    proper = lengths > 1e-12
+    normals = normals[proper] / lengths[proper, None]
+    offsets = -np.einsum("ij,ij->i", normals, triples[proper, 0])
+    best = (np.abs(sample @ normals.T + offsets) < distance).sum(axis=0).argmax()
+    normal, offset = normals[best], float(offsets[best])
+    inliers = np.flatnonzero(np.abs(xyz @ normal + offset) < distance)
+    for _ in range(10):
+        centre = xyz[inliers].mean(axis=0)
+        normal = np.linalg.svd(xyz[inliers] - centre, full_matrices=False)[2][-1]
+        offset = -float(normal @ centre)
+        refitted = np.flatnonzero(np.abs(xyz @ normal + offset) < distance)
+        if np.array_equal(refitted, inliers):
+            break
+        inliers = refitted
+    return normal, offset, inliers
 
 
 def dish_floor(level: np.ndarray, dish: np.ndarray, scan_to_table: np.ndarray, spec: ScanSpec = ScanSpec()) -> np.ndarray:
