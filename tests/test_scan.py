@@ -109,7 +109,8 @@ def test_scans_without_a_dish_are_refused(capsys, tmp_path):
     table = np.c_[rng.uniform(-0.3, 0.3, (20000, 2)), 0.5 + rng.normal(0, 0.0005, 20000)]
     fog = rng.uniform(-0.3, 0.3, (20000, 3))
     for name, points, needle in (("table.npy", table, "no dish"), ("fog.npy", fog, "no table plane"),
-                                 ("tiny.npy", table[:50], "usable points")):
+                                 ("tiny.npy", table[:50], "usable points"),
+                                 ("line.npy", np.c_[table[:, 0], table[:, 0], table[:, 0]], "one line")):
         np.save(tmp_path / name, points)
         assert main(["plan", "--cloud", str(tmp_path / name), "--out", str(tmp_path / "o")]) == 2
         err = capsys.readouterr().err

@@ -134,6 +134,8 @@ def table_plane(xyz: np.ndarray, distance: float, seed: int = 0, hypotheses: int
     normals = np.cross(triples[:, 1] - triples[:, 0], triples[:, 2] - triples[:, 0])
     lengths = np.linalg.norm(normals, axis=1)
     proper = lengths > 1e-12
+    if not proper.any():
+        raise InputError("the scan's points lie on one line (or one point): no table plane in it; check the file")
     normals = normals[proper] / lengths[proper, None]
     offsets = -np.einsum("ij,ij->i", normals, triples[proper, 0])
     best = (np.abs(sample @ normals.T + offsets) < distance).sum(axis=0).argmax()
@@ -150,7 +152,8 @@ def table_plane(xyz: np.ndarray, distance: float, seed: int = 0, hypotheses: int
     return normal, offset, inliers
 
 
-def dish_floor(level: np.ndarray, dish: np.ndarray, scan_to_table: np.ndarray, spec: ScanSpec = ScanSpec()) -> np.ndarray:
+def dish_floor(level: np.ndarray, dish: np.ndarray, scan_to_table: np.ndarray,
+               spec: ScanSpec = ScanSpec()) -> np.ndarray:
     """The points among ``level`` (scan points within ``min_height`` of the table) that are the dish's floor.
 
     A dish's floor may lie closer to the table than ``min_height`` (the YCB bowl's 2 mm, the built-in
