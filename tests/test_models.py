@@ -11,13 +11,14 @@ from sponge.cli import main
 from sponge.data import dataset_file
 from sponge.data.generate import GenerateConfig, generate
 from sponge.data.jobs import TRAIN, parse_dish_spec
+from sponge.exceptions import InputError
 from sponge.model.base import contact_metrics
 from sponge.model.evaluate import evaluate, yaw_after_transform
 from sponge.model.heightmap import (_conv, bilinear_upsample, canonical_mirror, conv_of_concatenated, patch_batch,
                                     patch_tree)
 from sponge.model.nets import LearnedContact, NetConfig, build_net, load_model
 from sponge.model.rigid import RigidFootprint
-from sponge.model.train import cloud_spacing, contact_kept_subsample, mirrored, train
+from sponge.model.train import CHECKPOINT, cloud_spacing, contact_kept_subsample, mirrored, train
 from sponge.perception.camera import PointCloud
 from sponge.sim.frames import tool_rotation
 from sponge.sim.sponge_body import SpongeSpec
@@ -247,6 +248,34 @@ def test_training_learns_and_round_trips(tiny_dataset, tmp_path):
         train(tiny_dataset, arch="paper", out=tmp_path / "m3", epochs=1, init=tmp_path / "m", log=logs.append)
     # Weights are plain tensors: they load with weights_only=True.
     assert all(isinstance(v, torch.Tensor) for v in torch.load(tmp_path / "m" / "model.pt", weights_only=True).values())
+
+
+@pytest.mark.parametrize("arch", ["local", "paper"])
+def test_a_stopped_training_resumes_to_the_weights_of_one_never_stopped(tiny_dataset, tmp_path, arch):
+    whole = train(tiny_dataset, arch=arch, out=tmp_path / "whole", epochs=4, log=lambda text: None)
+    assert not (tmp_path / "whole" / CHECKPOINT).exists()  # gone once the model is saved
+
+    def stop_in_epoch_3(text):
+        if text.startswith("epoch   3"):
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):  # stopped after epoch 3's training, before its checkpoint
+        train(tiny_dataset, arch=arch, out=tmp_path / "cut", epochs=4, log=stop_in_epoch_3)
+    assert (tmp_path / "cut" / CHECKPOINT).is_file() and not (tmp_path / "cut" / "model.pt").exists()
+    with pytest.raises(InputError, match=r"other settings \(lr, seed\)"):
+        train(tiny_dataset, arch=arch, out=tmp_path / "cut", epochs=4, lr=1e-3, seed=1, log=lambda text: None)
+    logs = []
+    resumed = train(tiny_dataset, arch=arch, out=tmp_path / "cut", epochs=4, log=logs.append)
+    assert logs[0].startswith("train") and logs[1].startswith(f"resuming from {tmp_path / 'cut' / CHECKPOINT} "
+                                                             "after epoch 2")
+    assert [line[:9] for line in logs[2:4]] == ["epoch   3", "epoch   4"]
+    # Every epoch's loss and validation F1 to the bit (the losses of epochs 3 and 4 need the optimiser's
+    # moments, the schedule and the random generators carried over), and the best epoch's weights.
+    assert resumed.card["history"] == whole.card["history"]
+    for a, b in zip(whole.net.state_dict().values(), resumed.net.state_dict().values()):
+        assert torch.equal(a, b)
+    assert resumed.card["resumed_after_epochs"] == [2] and whole.card["resumed_after_epochs"] == []
+    assert resumed.threshold == whole.threshold and not (tmp_path / "cut" / CHECKPOINT).exists()
 
 
 def test_training_on_sparser_clouds_drops_points_and_widens_the_spacing_range(tiny_dataset, tmp_path, capsys):

@@ -657,7 +657,8 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--symmetry", default="average",
                    help="height map: average (U-Net on the patch and on it half turned) or canonical "
                         "(once, on the patch mirrored into a canonical image: half the work)")
-    t.add_argument("--out", required=True, help="folder for model.pt and card.json")
+    t.add_argument("--out", required=True, help="folder for model.pt and card.json; a training run stopped "
+                                            "there (its checkpoint.pt) is resumed when started again")
     t.add_argument("--epochs", type=int, default=60)
     t.add_argument("--batch", type=int, default=32)
     t.add_argument("--lr", type=float, default=2e-3)

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
+import json
+import os
 import time
 from pathlib import Path
 
@@ -18,6 +20,7 @@ from sponge.model.heightmap import REACH, local_patch
 from sponge.model.nets import LearnedContact, NetConfig, build_net, load_model, local_inputs, paper_inputs
 
 TRAIN_POINTS = 512
+CHECKPOINT = "checkpoint.pt"  # in the output folder while training runs; a stopped run resumes from it
 
 
 def file_sha256(path: str | Path) -> str:
@@ -121,6 +124,30 @@ def distillation_targets(teacher: LearnedContact, x, m, labels, weight: float) -
     return (1 - weight) * labels + weight * soft
 
 
+def save_checkpoint(path: Path, state: dict) -> None:
+    """Write the training state so that a stop at any moment leaves the last whole epoch readable."""
+    partial = path.with_name(path.name + ".partial")
+    torch.save(state, partial)
+    os.replace(partial, path)
+
+
+def read_checkpoint(path: Path, identity: dict) -> dict | None:
+    """The state a stopped run of this training left in ``path`` (None: none), refused if it was another run's."""
+    if not path.is_file():
+        return None
+    try:
+        state = torch.load(path, weights_only=True)
+        theirs = json.loads(state["identity"])
+    except Exception as error:  # noqa: BLE001 - any unreadable file gets the same one-line answer
+        raise InputError(f"{str(path)!r} is not a readable training checkpoint ({type(error).__name__}); "
+                         "delete it to train afresh") from None
+    differ = sorted(k for k in identity.keys() | theirs.keys() if identity.get(k) != theirs.get(k))
+    if differ:
+        raise InputError(f"{str(path.parent)!r} holds a stopped training run with other settings ({', '.join(differ)}); "
+                         f"give the same settings to resume it, another --out, or delete {path.name} to start afresh")
+    return state
+
+
 def train(data: str | Path, arch: str = "local", out: str | Path = "model", epochs: int = 60, batch: int = 32,
           lr: float = 2e-3, patience: int = 10, seed: int = 0, max_minutes: float | None = None,
           log=print, command: list[str] | None = None, init: str | Path | None = None,
@@ -134,12 +161,24 @@ def train(data: str | Path, arch: str = "local", out: str | Path = "model", epoc
     the teacher's probability, ``teacher_weight`` of the latter. Validation always scores the labels.
     ``drop_points`` (height map only): each training patch loses a random share of its points, up to
     this, as if its cloud were sparser; the card's spacing range grows to match.
+    After every epoch the whole training state (weights, optimiser, schedule, random generators,
+    best epoch so far) is written to ``out/checkpoint.pt``; a run stopped on the way and started
+    again with the same settings goes on from its last whole epoch and ends with the same weights
+    as a run that was never stopped (``max_minutes`` counts the training time of both runs; it may
+    be raised to go on). The checkpoint is removed once the model is saved.
     Returns the trained model (also written to ``out`` with its model card).
     """
     if not 0.0 <= teacher_weight <= 1.0:
         raise InputError(f"the teacher's weight must be in [0, 1], got {teacher_weight}")
     if not 0.0 <= drop_points <= 0.9:
         raise InputError(f"the share of points to drop must be in [0, 0.9], got {drop_points}")
+    data_sha256 = file_sha256(data)
+    identity = {"data_sha256": data_sha256, "arch": arch, "backbone": backbone, "symmetry": symmetry,
+                "epochs": epochs, "batch": batch, "lr": lr, "patience": patience, "seed": seed,
+                "init": str(init) if init is not None else None, "teacher": str(teacher) if teacher is not None else None,
+                "teacher_weight": teacher_weight, "drop_points": drop_points}
+    checkpoint_path = Path(out) / CHECKPOINT
+    resumed = read_checkpoint(checkpoint_path, identity)  # refuses another run's before any work
     torch.manual_seed(seed)
     rng = np.random.default_rng(seed)
     generator = torch.Generator().manual_seed(seed)
@@ -180,9 +219,25 @@ def train(data: str | Path, arch: str = "local", out: str | Path = "model", epoc
     schedule = torch.optim.lr_scheduler.CosineAnnealingLR(optimiser, T_max=epochs, eta_min=lr / 20)
     loss_fn = torch.nn.BCEWithLogitsLoss(reduction="none")
     best = (-1.0, None, 0)
-    began = time.perf_counter()
-    history = []
-    for epoch in range(1, epochs + 1):
+    history, first, earlier_s, finished, resumes = [], 1, 0.0, False, []
+    if resumed is not None:
+        net.load_state_dict(resumed["net"])
+        optimiser.load_state_dict(resumed["optimiser"])
+        schedule.load_state_dict(resumed["schedule"])
+        best = (resumed["best_f1"], resumed["best_state"], resumed["best_epoch"])
+        history, earlier_s = json.loads(resumed["history"]), resumed["elapsed_s"]
+        rng.bit_generator.state = json.loads(resumed["numpy_rng"])
+        generator.set_state(resumed["generator"])
+        torch.set_rng_state(resumed["torch_rng"])
+        first, finished = resumed["epoch"] + 1, resumed["finished"]
+        resumes = [*json.loads(resumed["resumes"]), resumed["epoch"]]
+        log(f"resuming from {checkpoint_path} after epoch {resumed['epoch']} "
+            f"(best validation F1 {best[0]:.4f} at epoch {best[2]})")
+    checkpoint_path.parent.mkdir(parents=True, exist_ok=True)
+    began = time.perf_counter() - earlier_s
+    for epoch in range(first, epochs + 1):
+        if finished:
+            break
         net.train()
         order = rng.permutation(len(x_train))
         total = 0.0
@@ -212,10 +267,16 @@ def train(data: str | Path, arch: str = "local", out: str | Path = "model", epoc
             best = (val["f1"], {k: v.clone() for k, v in net.state_dict().items()}, epoch)
         elif epoch - best[2] >= patience:
             log(f"early stop: no better validation F1 for {patience} epochs")
-            break
-        if max_minutes and time.perf_counter() - began > 60 * max_minutes:
+            finished = True
+        if not finished and max_minutes and time.perf_counter() - began > 60 * max_minutes:
             log(f"time limit of {max_minutes} min reached")
-            break
+            finished = True
+        save_checkpoint(checkpoint_path, {
+            "identity": json.dumps(identity), "epoch": epoch, "finished": finished or epoch == epochs,
+            "net": net.state_dict(), "optimiser": optimiser.state_dict(), "schedule": schedule.state_dict(),
+            "best_f1": best[0], "best_state": best[1], "best_epoch": best[2], "history": json.dumps(history),
+            "elapsed_s": time.perf_counter() - began, "numpy_rng": json.dumps(rng.bit_generator.state),
+            "generator": generator.get_state(), "torch_rng": torch.get_rng_state(), "resumes": json.dumps(resumes)})
     net.load_state_dict(best[1])
     net.eval()
     scores = _scores(net, x_val, m_val)[m_val].numpy()
@@ -227,7 +288,7 @@ def train(data: str | Path, arch: str = "local", out: str | Path = "model", epoc
     card = {
         "arch": arch,
         "dataset": str(Path(data).name),
-        "dataset_sha256": file_sha256(data),
+        "dataset_sha256": data_sha256,
         "dataset_identity": dataset.identity,
         "sponge": dataset.settings["sponge"],
         "label_rule": dataset.settings["label_rule"],
@@ -245,6 +306,7 @@ def train(data: str | Path, arch: str = "local", out: str | Path = "model", epoc
         "threads": torch.get_num_threads(),
         "command": command or [],
         "init": str(init) if init is not None else None,
+        "resumed_after_epochs": resumes,
         "teacher": str(teacher) if teacher is not None else None,
         "teacher_weight": teacher_weight if teacher is not None else None,
         "settings": {"epochs": epochs, "batch": batch, "lr": lr, "patience": patience, "max_minutes": max_minutes,
@@ -252,5 +314,6 @@ def train(data: str | Path, arch: str = "local", out: str | Path = "model", epoc
     }
     model = LearnedContact(net, config, card)  # the card first: it gives the model its sponge and spacing
     model.save(out, card)
+    checkpoint_path.unlink(missing_ok=True)
     log(f"best epoch {best[2]}: validation F1 {max(f1s):.4f} at threshold {threshold:.3f}; saved to {out}")
     return model
