@@ -7,16 +7,17 @@ Usage: python benchmarks/cloud_normals.py [--dishes bowl,plate,PATH] [--up-axis 
 A dish's cloud saved without normals (the camera's points thinned to each of ``--points``, or every
 point it saw with 0) is read back as ``sponge plan --cloud FILE --segmented`` reads it (smoothed
 onto quadrics of each of ``--smoothing`` neighbours where it is dense enough), planned with the
-bundled model (ILP, ``--confidence 0.9``, every reachable point) and executed on the dish (retries
-2); the camera's own cloud, normals included, is the reference. ``--scan-noise`` adds
-``--scan-dishes`` (the built-in bowl by default) seen by a synthetic depth sensor (640 x 480, on a
-table, 2% outliers, that much depth noise in mm, at each of ``--scan-seeds``) and cut out of the
-scan as ``sponge plan --cloud SCAN`` does, its points smoothed in the same way (0: left as they
-are). Smoothed points are moved back onto the dish for the execution (pressed along the planned
-normals), so the coverage measures the plan, not the noise: to the nearest surface point, or with
-``--onto-dish ray`` along the sensor's ray (right for thin walls, where the nearest point may lie
-on the wall's far side). Rules: ``file`` (what cloud files get: ``cloud_io.estimate_normals``) and
-``30`` (30 nearest within 12 mm, the rule before 2026-12-20). About a minute per plan; one thread.
+bundled model (ILP, ``--confidence 0.9``, every reachable point) and executed on the dish
+(``--retries``, 2 by default); the camera's own cloud, normals included, is the reference.
+``--scan-noise`` adds ``--scan-dishes`` (the built-in bowl by default) seen by a synthetic depth
+sensor (640 x 480, on a table, 2% outliers, that much depth noise in mm, at each of
+``--scan-seeds``) and cut out of the scan as ``sponge plan --cloud SCAN`` does, its points smoothed
+in the same way (0: left as they are). Smoothed points are moved back onto the dish for the
+execution (pressed along the planned normals), so the coverage measures the plan, not the noise: to
+the nearest surface point, or with ``--onto-dish ray`` along the sensor's ray (right for thin walls,
+where the nearest point may lie on the wall's far side). Rules: ``file`` (what cloud files get:
+``cloud_io.estimate_normals``) and ``30`` (30 nearest within 12 mm, the rule before 2026-12-20).
+About a minute per plan; one thread.
 """
 
 from __future__ import annotations
@@ -73,7 +74,7 @@ def along_the_rays(dish, points: np.ndarray, eye: np.ndarray) -> np.ndarray:
     return moved
 
 
-def planned_and_executed(dish, view: View, model, onto_dish: str | None = None) -> str:
+def planned_and_executed(dish, view: View, model, onto_dish: str | None = None, retries: int = 2) -> str:
     """Plan ``view`` and execute it on ``dish``; ``onto_dish`` ("nearest" or "ray") first moves the
     plan's points back onto the dish, None presses them where they are."""
     cloud = at_density(view.cloud, 2048, model.spacing_range)
@@ -82,9 +83,9 @@ def planned_and_executed(dish, view: View, model, onto_dish: str | None = None) 
         cloud = dataclasses.replace(cloud, points=along_the_rays(dish, cloud.points, view.camera_position))
     elif onto_dish == "nearest":
         cloud = dataclasses.replace(cloud, points=np.asarray(trimesh.proximity.closest_point(dish.mesh, cloud.points)[0]))
-    run = execute(dish, cloud, plan.indices, plan.yaws, model.sponge, retries=2)
+    run = execute(dish, cloud, plan.indices, plan.yaws, model.sponge, retries=retries)
     return (f"{len(plan):4d} presses, predicted {plan.coverage:.2%}, executed {run.coverage:.2%}, "
-            f"{int((~run.converged).sum())} failed")
+            f"{int((~run.converged).sum())} failed, {int(run.moved.sum())} moved down the wall")
 
 
 def main() -> None:
@@ -100,6 +101,8 @@ def main() -> None:
     parser.add_argument("--rules", default="file,30")
     parser.add_argument("--onto-dish", choices=("nearest", "ray"), default="nearest",
                         help="how smoothed or scanned points go back onto the dish for the execution")
+    parser.add_argument("--retries", type=int, default=2, choices=[0, 1, 2, 3],
+                        help="the execution's retries of failed presses (sponge execute --retries)")
     args = parser.parse_args()
     torch.set_num_threads(1)
     model = load_model("default")
@@ -108,7 +111,7 @@ def main() -> None:
     for name in [d for d in args.dishes.split(",") if d]:
         dish = resolve_dish(name, "z" if "." not in name else args.up_axis)
         view = look(dish)
-        print(f"{dish.name}, the camera's cloud: {planned_and_executed(dish, view, model)}", flush=True)
+        print(f"{dish.name}, the camera's cloud: {planned_and_executed(dish, view, model, retries=args.retries)}", flush=True)
         for count in [int(c) for c in args.points.split(",") if c]:
             points = view.points if count == 0 else view.cloud(count).points
             for rule in rules:
@@ -119,7 +122,7 @@ def main() -> None:
                     cloud_io.estimate_normals = RULES["file"]
                     onto_dish = args.onto_dish if how.startswith("local") else None  # unsmoothed: on the dish
                     print(f"{dish.name}, {len(points)} points without normals, rule {rule}, smoothing {how}: "
-                          f"{planned_and_executed(dish, read, model, onto_dish)}", flush=True)
+                          f"{planned_and_executed(dish, read, model, onto_dish, args.retries)}", flush=True)
     scanned = [standing_on_the_table(resolve_dish(name, "z" if "." not in name else args.up_axis))
                for name in args.scan_dishes.split(",") if name and args.scan_noise]
     for dish, noise in [(d, float(n)) for d in scanned for n in args.scan_noise.split(",") if n]:
@@ -139,7 +142,7 @@ def main() -> None:
                     print(f"{dish.name}, scanned with {noise:g} mm noise (seed {seed}, {len(v.points)} points, "
                           f"table spread {segmented.table_spread * 1000:.2f} mm), rule {rule}, "
                           f"smoothing {segmented.smoothing}: "
-                          f"{planned_and_executed(dish, world, model, args.onto_dish)}", flush=True)
+                          f"{planned_and_executed(dish, world, model, args.onto_dish, args.retries)}", flush=True)
 
 
 if __name__ == "__main__":

@@ -273,6 +273,29 @@ def test_a_press_with_no_room_from_above_is_reached_from_the_next_one_when_slidi
     assert slid.slide_failures[1] != "" or slid.converged[1]  # a slide took it there (or tried)
 
 
+def test_a_press_blocked_at_every_turn_settles_moved_down_the_wall_with_three_retries():
+    from sponge.check.execute import MOVE_DOWN_M, down_the_wall
+    from sponge.sim.scene import PressScene
+
+    dish = make_dish("pan")
+    cloud = capture(dish, 1024)
+    wall = 70  # on the pan's wall: no room from above at any turn (the rim is in the sponge's way)
+    turned = execute(dish, cloud, [wall], [np.pi / 2], retries=2)
+    assert turned.failures[0].startswith("blocked") and not turned.moved.any()
+    moved = execute(dish, cloud, [wall], [np.pi / 2], retries=3)
+    assert moved.converged.all() and moved.retries.tolist() == [3] and moved.moved.tolist() == [True]
+    assert moved.yaws[0] == pytest.approx(np.pi / 2) and moved.contact[0].sum() > 20
+    lower = moved.indices[0]
+    assert MOVE_DOWN_M[0] <= np.linalg.norm(cloud.points[lower] - cloud.points[wall]) <= MOVE_DOWN_M[1]
+    assert cloud.points[lower, 2] < cloud.points[wall, 2]
+    summary = moved.summary()
+    assert summary["moved_presses"] == 1 and summary["per_waypoint"][0]["cloud_index"] == lower
+    # A floor has no "down": nowhere to move to.
+    assert down_the_wall(PressScene(dish), cloud, cloud.nearest([0.0, 0.0, 0.0]), 0.0) is None
+    with pytest.raises(InputError, match="--retries must be 0..3"):
+        execute(dish, cloud, [wall], [0.0], retries=4)
+
+
 def test_a_reseated_waypoint_is_a_fresh_press_and_the_slid_in_sponge_counts_as_swept():
     # A slid-in sponge can be sheared and touch less than a fresh press; reseating lifts it and
     # presses afresh, so every waypoint's press is the one a static execution makes, to the bit.

@@ -494,7 +494,7 @@ def cmd_execute(args) -> int:
         title = (f"{record['dish']['name']}: executed {summary['waypoints']} presses, measured coverage "
                  f"{summary['coverage']:.1%} (predicted {summary['predicted_coverage']:.1%}), "
                  f"{summary['failed_presses']} failed" +
-                 (f", {summary['retried_presses']} pressed again turned" if summary["retried_presses"] else "") +
+                 (f", {summary['retried_presses']} pressed again" if summary["retried_presses"] else "") +
                  (f", in {summary['passes']} passes" if summary.get("passes", 1) > 1 else "") +
                  (f", {summary['repair_presses']} added" if summary["repair_presses"] else ""))
         # The footprints as pressed: a retried press at the yaw that counted.
@@ -515,7 +515,9 @@ def cmd_execute(args) -> int:
               f"path {summary['planned_path_length_m']:.3f} m")
     for w in summary["per_waypoint"]:
         state = "ok" if w["converged"] else f"FAILED: {w['failure']}"
-        if w["retries"]:
+        if w["moved"]:
+            state += f" after {w['retries']} more (moved down the wall to point {w['cloud_index']})"
+        elif w["retries"]:
             state += f" after {w['retries']} more (turned to {w['yaw_deg']:.0f} deg)"
         swept = f", {w['swept_points']:4d} swept on the way" if slide else ""
         where = (f" (pass {w['pass'] + 1})" if summary.get("passes", 1) > 1 else "") + (" (repair)" if w["repair"] else "")
@@ -733,8 +735,9 @@ def build_parser() -> argparse.ArgumentParser:
     x.add_argument("--plan", required=True, help="plan.json written by 'sponge plan'")
     x.add_argument("--slide", action="store_true", help="stay pressed and slide between waypoints")
     x.add_argument("--reseat", action="store_true", help=RESEAT_HELP)
-    x.add_argument("--retries", type=int, default=0, choices=[0, 1, 2],
-                   help="press a failed waypoint again turned +45 degrees, then -45 (default 0: no retry)")
+    x.add_argument("--retries", type=int, default=0, choices=[0, 1, 2, 3],
+                   help="press a failed waypoint again turned +45 degrees, then -45, then (3) a blocked one "
+                        "moved 3-8 mm down the wall (default 0: no retry)")
     x.add_argument("--passes", type=int, default=1, choices=range(1, 6), metavar="1..5",
                    help="wipe again what the physics says a pass missed, planned with the plan's model and "
                         "settings, up to this many passes in all (default 1: the plan as it is)")
@@ -766,8 +769,9 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--strokes", action="store_true", help="plan greedy/ilp for sliding between presses (implies --slide)")
     b.add_argument("--stroke-trust", type=float, default=0.75, help=STROKE_TRUST_HELP)
     b.add_argument("--cover-search", type=int, default=0, help=COVER_SEARCH_HELP)
-    b.add_argument("--retries", type=int, default=0, choices=[0, 1, 2],
-                   help="execution presses a failed waypoint again turned +45, then -45 degrees (default 0)")
+    b.add_argument("--retries", type=int, default=0, choices=[0, 1, 2, 3],
+                   help="execution presses a failed waypoint again turned +45, then -45 degrees, then (3) a "
+                        "blocked one moved 3-8 mm down the wall (default 0)")
     b.add_argument("--passes", type=int, default=1, choices=range(1, 6), metavar="1..5",
                    help="wipe again what a pass really missed, up to this many passes (default 1: open loop)")
     b.add_argument("--repair", action="store_true",

@@ -55,7 +55,7 @@ class BenchmarkSpec:
         strokes: Plan greedy/ilp for sliding (``PlanSettings.strokes``); implies ``slide``.
         stroke_trust: ``PlanSettings.stroke_trust`` of those plans.
         cover_search: ``PlanSettings.cover_search`` of the ILP plans.
-        retries: Failed presses pressed again turned (``execute(retries=...)``).
+        retries: Failed presses pressed again turned, then moved (``execute(retries=...)``).
         passes: Wipe in up to this many passes, each planned for what the earlier ones really missed
             (``check/passes.py``); 1: the plan executed open loop, as in the paper.
         repair: After every press, press at once where the plan's presses so far really missed and
@@ -257,7 +257,7 @@ def _run_placement(spec: BenchmarkSpec, dish_name: str, base: Dish, k: int, todo
                   first_pass_waypoints=int((wiped.pass_of == 0).sum()),
                   first_pass_path_m=round(path_length(cloud.points, wiped.indices[wiped.pass_of == 0]), 4),
                   repair_presses=int(run.repaired.sum()), deferred_presses=int(run.deferred.sum()),
-                  kept_slid_in_presses=run.kept_slid_in))
+                  kept_slid_in_presses=run.kept_slid_in, moved_presses=int(run.moved.sum())))
 
 
 _WORKER_MODELS: dict = {}
@@ -320,6 +320,7 @@ def aggregate(rows: list[dict]) -> list[dict]:
             wiped_again=sum(m.get("passes", 1) > 1 for m in members),  # rows from before passes: one pass
             repair_presses=statistics.mean(m.get("repair_presses", 0) for m in members),  # before --repair: 0
             kept_slid_in_presses=sum(m.get("kept_slid_in_presses", 0) for m in members),  # rows from before: none
+            moved_presses=sum(m.get("moved_presses", 0) for m in members),  # rows from before --retries 3: none
             first_pass_coverage=statistics.mean(m.get("first_pass_coverage", m["coverage"]) for m in members)))
     return table
 

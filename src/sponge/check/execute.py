@@ -40,12 +40,13 @@ class Execution:
         swept: (W, N) bool contact while sliding to each waypoint (all False without ``slide``).
         slide_failures: (W,) str why the slide to each waypoint stopped early ("" when it did not), or
             why a reseated waypoint kept the sponge as it slid in ("kept as slid in: ...").
-        retries: (W,) int presses tried again with the sponge turned (``execute(retries=...)``).
+        retries: (W,) int presses tried again with the sponge turned or moved (``execute(retries=...)``).
         yaws: (W,) float yaw (radians) of the press that counted (the plan's, or a retry's).
         indices: (W,) int cloud indices of the presses, in the order pressed.
         repaired: (W,) bool presses added while executing (``execute(repair=...)``), not in the plan.
         deferred: (W,) bool presses made after the plan's next one, reached by sliding from it,
             because from above they had no room (``execute(slide=True)``).
+        moved: (W,) bool blocked presses that settled moved down the wall (``execute(retries=3)``).
     """
 
     contact: np.ndarray
@@ -60,6 +61,7 @@ class Execution:
     indices: np.ndarray
     repaired: np.ndarray
     deferred: np.ndarray
+    moved: np.ndarray
 
     @property
     def kept_slid_in(self) -> int:
@@ -84,13 +86,14 @@ class Execution:
                                  "slide_failure": self.slide_failures[k], "retries": int(self.retries[k]),
                                  "yaw_deg": round(float(np.degrees(self.yaws[k])), 3),
                                  "cloud_index": int(self.indices[k]), "repair": bool(self.repaired[k]),
-                                 "deferred": bool(self.deferred[k]),
+                                 "deferred": bool(self.deferred[k]), "moved": bool(self.moved[k]),
                                  "new_points": int((touched & ~seen).sum())})
             seen |= touched
         return {"coverage": round(self.coverage, 6), "waypoints": int(len(self.contact)),
                 "failed_presses": int((~self.converged).sum()), "path_length_m": round(self.path_length, 5),
                 "retried_presses": int((self.retries > 0).sum()), "repair_presses": int(self.repaired.sum()),
-                "deferred_presses": int(self.deferred.sum()), "kept_slid_in_presses": self.kept_slid_in,
+                "deferred_presses": int(self.deferred.sum()), "moved_presses": int(self.moved.sum()),
+                "kept_slid_in_presses": self.kept_slid_in,
                 "press_coverage": round(float(self.contact.any(axis=0).mean()), 6) if len(self.contact) else 0.0,
                 "wall_time_s": round(self.wall_time, 2), "per_waypoint": per_waypoint}
 
@@ -114,6 +117,31 @@ def dish_for_plan(record: dict) -> Dish:
 # force of 4 timed-out presses settled at +45 or -45 degrees in 3 cases, the same press turned 90
 # degrees in none (NOTES.md).
 RETRY_TURNS_DEG = (45.0, -45.0)
+# The last retry moves a press still blocked (no collision-free start: the rim or the wall above it
+# in the sponge's way) down the wall by this much (m), at its planned yaw: on a YCB bowl scan's plan
+# each of its 6 blocked presses settled 4-7 mm down the wall (NOTES.md).
+MOVE_DOWN_M = (0.003, 0.008)
+MAX_RETRIES = len(RETRY_TURNS_DEG) + 1
+
+
+def down_the_wall(scene: PressScene, cloud: PointCloud, index: int, yaw: float,
+                  spec: PressSpec = PressSpec()) -> int | None:
+    """The nearest cloud point ``MOVE_DOWN_M`` down the wall from ``index`` (within 45 degrees of the
+    steepest descent along its tangent plane) where a press at ``yaw`` has room from above; None on
+    a floor or a rim's top (less than 15 degrees of slope) or where no such point has room."""
+    point, normal = cloud.points[index], cloud.normals[index]
+    down = normal[2] * normal - np.array([0.0, 0.0, 1.0])  # -z less its part along the normal
+    slope = float(np.linalg.norm(down))
+    if slope < np.sin(np.radians(15.0)):
+        return None
+    offsets = cloud.points - point
+    distance = np.linalg.norm(offsets, axis=1)
+    near = np.flatnonzero((distance >= MOVE_DOWN_M[0]) & (distance <= MOVE_DOWN_M[1])
+                          & (offsets @ (down / slope) >= np.cos(np.radians(45.0)) * distance))
+    for j in near[np.argsort(distance[near], kind="stable")]:
+        if not blocked_from_above(scene, cloud, int(j), yaw, spec):
+            return int(j)
+    return None
 
 
 def execute(dish: Dish, cloud: PointCloud, indices, yaws, sponge: SpongeSpec = SpongeSpec(),
@@ -132,7 +160,9 @@ def execute(dish: Dish, cloud: PointCloud, indices, yaws, sponge: SpongeSpec = S
     waypoint's press, and the next slide starts from there. With ``retries`` a press
     that fails (its force does not settle, it is blocked, ...: what a robot's force control notices)
     is lifted and pressed again at the same point turned by ``RETRY_TURNS_DEG``, at most ``retries``
-    times; the first that converges counts.
+    times; the first that converges counts. ``retries`` 3 adds a last one for a press still blocked
+    (no collision-free start, which a robot meets before it touches): moved ``MOVE_DOWN_M`` down the
+    wall (``down_the_wall``) at its planned yaw; the waypoint's index is then the moved one.
     When sliding, a press that would start from above (the slide to it lifts, or the press before
     failed) where it has no room at any yaw it may be tried at is made after the next press instead,
     reached by a slide from there (once; ``Execution.deferred``).
@@ -141,14 +171,15 @@ def execute(dish: Dish, cloud: PointCloud, indices, yaws, sponge: SpongeSpec = S
     far, ``remaining``: the (index, yaw) pairs still to press) for presses to add, each before
     ``remaining[position]`` (``len(remaining)``: at the end; ``check/repair.py``).
     """
-    if not 0 <= retries <= len(RETRY_TURNS_DEG):
-        raise InputError(f"--retries must be 0..{len(RETRY_TURNS_DEG)} (turns of "
-                         f"{', '.join(f'{t:+g}' for t in RETRY_TURNS_DEG)} degrees), got {retries}")
+    if not 0 <= retries <= MAX_RETRIES:
+        raise InputError(f"--retries must be 0..{MAX_RETRIES} (turns of "
+                         f"{', '.join(f'{t:+g}' for t in RETRY_TURNS_DEG)} degrees, then a blocked press moved "
+                         f"down the wall), got {retries}")
     began = time.perf_counter()
     slide = slide or reseat
     scene = PressScene(dish, sponge, sim)
     queue = [(int(i), float(y), False, False) for i, y in zip(indices, yaws)]  # index, yaw, repaired, deferred
-    contact, swept, converged, tries, used_yaws, failures, slide_failures = [], [], [], [], [], [], []
+    contact, swept, converged, tries, used_yaws, failures, slide_failures, moves = [], [], [], [], [], [], [], []
     clean = np.zeros(len(cloud), dtype=bool)
     length = 0.0
     previous: PressResult | None = None
@@ -182,12 +213,19 @@ def execute(dish: Dish, cloud: PointCloud, indices, yaws, sponge: SpongeSpec = S
             slide_failures.append("")
             if k > 0:
                 length += float(np.linalg.norm(cloud.points[index] - cloud.points[queue[k - 1][0]]))
-        tried = 0
+        tried, moved = 0, False
         for turn in RETRY_TURNS_DEG[:retries]:
             if result.converged:
                 break
             result = press(scene, cloud, index, yaw + np.radians(turn), spec, rule)
             tried += 1
+        if retries == MAX_RETRIES and result.failure.startswith("blocked"):
+            lower = down_the_wall(scene, cloud, index, yaw, spec)
+            if lower is not None:  # kept where it settles (a failed try there leaves the waypoint blocked)
+                tried += 1
+                shifted = press(scene, cloud, lower, yaw, spec, rule)
+                if shifted.converged:
+                    result, queue[k], moved = shifted, (lower, *queue[k][1:]), True
         if slid_in is not None and not result.converged:
             failed = result.failure
             result, on_the_way, state = slid_in
@@ -197,6 +235,7 @@ def execute(dish: Dish, cloud: PointCloud, indices, yaws, sponge: SpongeSpec = S
         swept.append(on_the_way)
         converged.append(result.converged)
         tries.append(tried)
+        moves.append(moved)
         used_yaws.append(result.yaw)
         failures.append(result.failure)
         clean |= result.contact | on_the_way
@@ -213,7 +252,7 @@ def execute(dish: Dish, cloud: PointCloud, indices, yaws, sponge: SpongeSpec = S
                      time.perf_counter() - began, np.array(swept, dtype=bool).reshape(shape), slide_failures,
                      np.array(tries, dtype=int), np.array(used_yaws, dtype=float),
                      np.array([q[0] for q in queue], dtype=int), np.array([q[2] for q in queue], dtype=bool),
-                     np.array([q[3] for q in queue], dtype=bool))
+                     np.array([q[3] for q in queue], dtype=bool), np.array(moves, dtype=bool))
 
 
 def execute_record(record: dict, slide: bool = False, retries: int = 0, reseat: bool = False) -> Execution:

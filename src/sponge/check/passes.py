@@ -165,4 +165,5 @@ def _joined(runs: list[Execution], leads: float) -> Execution:
                      path_length=sum(r.path_length for r in runs) + leads,
                      wall_time=sum(r.wall_time for r in runs), swept=np.vstack([r.swept for r in runs]),
                      slide_failures=[f for r in runs for f in r.slide_failures], retries=cat("retries"),
-                     yaws=cat("yaws"), indices=cat("indices"), repaired=cat("repaired"), deferred=cat("deferred"))
+                     yaws=cat("yaws"), indices=cat("indices"), repaired=cat("repaired"), deferred=cat("deferred"),
+                     moved=cat("moved"))
