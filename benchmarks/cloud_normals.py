@@ -2,13 +2,15 @@
 
 Usage: python benchmarks/cloud_normals.py [--dishes bowl,plate,PATH] [--up-axis y] [--points 4096,2048]
        [--scan-noise 0,1] [--scan-seeds 1] [--scan-dishes bowl,PATH] [--smoothing 30,0] [--rules file,30]
-       [--onto-dish nearest|ray]
+       [--onto-dish nearest|ray] [--retries 0..3] [--passes 1..5]
 
 A dish's cloud saved without normals (the camera's points thinned to each of ``--points``, or every
 point it saw with 0) is read back as ``sponge plan --cloud FILE --segmented`` reads it (smoothed
 onto quadrics of each of ``--smoothing`` neighbours where it is dense enough), planned with the
 bundled model (ILP, ``--confidence 0.9``, every reachable point) and executed on the dish
-(``--retries``, 2 by default); the camera's own cloud, normals included, is the reference.
+(``--retries``, 2 by default; with ``--passes`` more than 1, closed loop as ``sponge execute
+--passes``: planned again for what the physics says was missed); the camera's own cloud, normals
+included, is the reference.
 ``--scan-noise`` adds ``--scan-dishes`` (the built-in bowl by default) seen by a synthetic depth
 sensor (640 x 480, on a table, 2% outliers, that much depth noise in mm, at each of
 ``--scan-seeds``) and cut out of the scan as ``sponge plan --cloud SCAN`` does, its points smoothed
@@ -30,7 +32,7 @@ import open3d as o3d
 import torch
 import trimesh
 
-from sponge.check.execute import execute
+from sponge.check.passes import replanner, wipe_in_passes
 from sponge.geometry.dishes import place_dish
 from sponge.geometry.mesh_io import resolve_dish
 from sponge.model.nets import load_model
@@ -74,17 +76,26 @@ def along_the_rays(dish, points: np.ndarray, eye: np.ndarray) -> np.ndarray:
     return moved
 
 
-def planned_and_executed(dish, view: View, model, onto_dish: str | None = None, retries: int = 2) -> str:
-    """Plan ``view`` and execute it on ``dish``; ``onto_dish`` ("nearest" or "ray") first moves the
-    plan's points back onto the dish, None presses them where they are."""
-    cloud = at_density(view.cloud, 2048, model.spacing_range)
-    plan = plan_coverage(cloud, model, PlanSettings(planner="ilp", confidence=0.9, target=None), sponge=model.sponge)
+def planned_and_executed(dish, view: View, model, onto_dish: str | None = None, retries: int = 2,
+                         passes: int = 1) -> str:
+    """Plan ``view`` and execute it on ``dish`` in up to ``passes`` passes; ``onto_dish`` ("nearest"
+    or "ray") first moves the plan's points back onto the dish, None presses them where they are
+    (later passes are planned on the cloud as seen)."""
+    seen = at_density(view.cloud, 2048, model.spacing_range)
+    settings = PlanSettings(planner="ilp", confidence=0.9, target=None)
+    plan = plan_coverage(seen, model, settings, sponge=model.sponge)
+    cloud = seen
     if onto_dish == "ray":
-        cloud = dataclasses.replace(cloud, points=along_the_rays(dish, cloud.points, view.camera_position))
+        cloud = dataclasses.replace(seen, points=along_the_rays(dish, seen.points, view.camera_position))
     elif onto_dish == "nearest":
-        cloud = dataclasses.replace(cloud, points=np.asarray(trimesh.proximity.closest_point(dish.mesh, cloud.points)[0]))
-    run = execute(dish, cloud, plan.indices, plan.yaws, model.sponge, retries=retries)
-    return (f"{len(plan):4d} presses, predicted {plan.coverage:.2%}, executed {run.coverage:.2%}, "
+        cloud = dataclasses.replace(seen, points=np.asarray(trimesh.proximity.closest_point(dish.mesh, seen.points)[0]))
+    wiped = wipe_in_passes(dish, cloud, plan.indices, plan.yaws, replanner(seen, model, settings, model.sponge),
+                           target=None, passes=passes, retries=retries, sponge=model.sponge)
+    run = wiped.execution
+    after = (f" ({', '.join(f'{c:.2%}' for c in wiped.coverage_after)} after each pass, "
+             f"{'+'.join(str(n) for n in np.bincount(wiped.pass_of, minlength=wiped.passes))} presses)"
+             if passes > 1 else "")
+    return (f"{len(plan):4d} presses, predicted {plan.coverage:.2%}, executed {run.coverage:.2%}{after}, "
             f"{int((~run.converged).sum())} failed, {int(run.moved.sum())} moved down the wall")
 
 
@@ -103,6 +114,8 @@ def main() -> None:
                         help="how smoothed or scanned points go back onto the dish for the execution")
     parser.add_argument("--retries", type=int, default=2, choices=[0, 1, 2, 3],
                         help="the execution's retries of failed presses (sponge execute --retries)")
+    parser.add_argument("--passes", type=int, default=1, choices=range(1, 6), metavar="1..5",
+                        help="closed loop: plan again for what a pass missed, up to this many passes in all")
     args = parser.parse_args()
     torch.set_num_threads(1)
     model = load_model("default")
@@ -111,7 +124,7 @@ def main() -> None:
     for name in [d for d in args.dishes.split(",") if d]:
         dish = resolve_dish(name, "z" if "." not in name else args.up_axis)
         view = look(dish)
-        print(f"{dish.name}, the camera's cloud: {planned_and_executed(dish, view, model, retries=args.retries)}", flush=True)
+        print(f"{dish.name}, the camera's cloud: {planned_and_executed(dish, view, model, retries=args.retries, passes=args.passes)}", flush=True)
         for count in [int(c) for c in args.points.split(",") if c]:
             points = view.points if count == 0 else view.cloud(count).points
             for rule in rules:
@@ -122,7 +135,7 @@ def main() -> None:
                     cloud_io.estimate_normals = RULES["file"]
                     onto_dish = args.onto_dish if how.startswith("local") else None  # unsmoothed: on the dish
                     print(f"{dish.name}, {len(points)} points without normals, rule {rule}, smoothing {how}: "
-                          f"{planned_and_executed(dish, read, model, onto_dish, args.retries)}", flush=True)
+                          f"{planned_and_executed(dish, read, model, onto_dish, args.retries, args.passes)}", flush=True)
     scanned = [standing_on_the_table(resolve_dish(name, "z" if "." not in name else args.up_axis))
                for name in args.scan_dishes.split(",") if name and args.scan_noise]
     for dish, noise in [(d, float(n)) for d in scanned for n in args.scan_noise.split(",") if n]:
@@ -142,7 +155,7 @@ def main() -> None:
                     print(f"{dish.name}, scanned with {noise:g} mm noise (seed {seed}, {len(v.points)} points, "
                           f"table spread {segmented.table_spread * 1000:.2f} mm), rule {rule}, "
                           f"smoothing {segmented.smoothing}: "
-                          f"{planned_and_executed(dish, world, model, args.onto_dish, args.retries)}", flush=True)
+                          f"{planned_and_executed(dish, world, model, args.onto_dish, args.retries, args.passes)}", flush=True)
 
 
 if __name__ == "__main__":
