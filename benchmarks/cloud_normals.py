@@ -10,16 +10,15 @@ onto quadrics of each of ``--smoothing`` neighbours where it is dense enough), p
 bundled model (ILP, ``--confidence 0.9``, every reachable point) and executed on the dish
 (``--retries``, 2 by default; with ``--passes`` more than 1, closed loop as ``sponge execute
 --passes``: planned again for what the physics says was missed); the camera's own cloud, normals
-included, is the reference.
-``--scan-noise`` adds ``--scan-dishes`` (the built-in bowl by default) seen by a synthetic depth
-sensor (640 x 480, on a table, 2% outliers, that much depth noise in mm, at each of
-``--scan-seeds``) and cut out of the scan as ``sponge plan --cloud SCAN`` does, its points smoothed
-in the same way (0: left as they are). Smoothed points are moved back onto the dish for the
-execution (pressed along the planned normals), so the coverage measures the plan, not the noise: to
-the nearest surface point, or with ``--onto-dish ray`` along the sensor's ray (right for thin walls,
-where the nearest point may lie on the wall's far side). Rules: ``file`` (what cloud files get:
-``cloud_io.estimate_normals``) and ``30`` (30 nearest within 12 mm, the rule before 2026-12-20).
-About a minute per plan; one thread.
+included, is the reference. ``--scan-noise`` adds ``--scan-dishes`` (the built-in bowl by default)
+seen by a synthetic depth sensor (640 x 480, on a table, 2% outliers, that much depth noise in mm,
+at each of ``--scan-seeds``) and cut out of the scan as ``sponge plan --cloud SCAN`` does, its
+points smoothed in the same way (0: left as they are). Smoothed points are moved back onto the dish
+for the execution (pressed along the planned normals), so the coverage measures the plan, not the
+noise: to the nearest surface point, or with ``--onto-dish ray`` along the sensor's ray (right for
+thin walls, where the nearest point may lie on the wall's far side). Rules: ``file`` (what cloud
+files get: ``cloud_io.estimate_normals``) and ``30`` (30 nearest within 12 mm, the rule before
+2026-12-20). About a minute per plan and pass; one thread.
 """
 
 from __future__ import annotations
@@ -124,7 +123,8 @@ def main() -> None:
     for name in [d for d in args.dishes.split(",") if d]:
         dish = resolve_dish(name, "z" if "." not in name else args.up_axis)
         view = look(dish)
-        print(f"{dish.name}, the camera's cloud: {planned_and_executed(dish, view, model, retries=args.retries, passes=args.passes)}", flush=True)
+        result = planned_and_executed(dish, view, model, retries=args.retries, passes=args.passes)
+        print(f"{dish.name}, the camera's cloud: {result}", flush=True)
         for count in [int(c) for c in args.points.split(",") if c]:
             points = view.points if count == 0 else view.cloud(count).points
             for rule in rules:
