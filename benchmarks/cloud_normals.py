@@ -90,12 +90,11 @@ def planned_and_executed(dish, view: View, model, onto_dish: str | None = None, 
         cloud = dataclasses.replace(seen, points=np.asarray(trimesh.proximity.closest_point(dish.mesh, seen.points)[0]))
     wiped = wipe_in_passes(dish, cloud, plan.indices, plan.yaws, replanner(seen, model, settings, model.sponge),
                            target=None, passes=passes, retries=retries, sponge=model.sponge)
-    run = wiped.execution
-    after = (f" ({', '.join(f'{c:.2%}' for c in wiped.coverage_after)} after each pass, "
-             f"{'+'.join(str(n) for n in np.bincount(wiped.pass_of, minlength=wiped.passes))} presses)"
-             if passes > 1 else "")
-    return (f"{len(plan):4d} presses, predicted {plan.coverage:.2%}, executed {run.coverage:.2%}{after}, "
-            f"{int((~run.converged).sum())} failed, {int(run.moved.sum())} moved down the wall")
+    done = wiped.summary()  # the report sponge execute --passes writes
+    after = (f" ({', '.join(f'{c:.2%}' for c in done['coverage_after_pass'])} after each pass, "
+             f"{'+'.join(str(n) for n in done['waypoints_per_pass'])} presses)" if passes > 1 else "")
+    return (f"{len(plan):4d} presses, predicted {plan.coverage:.2%}, executed {done['coverage']:.2%}{after}, "
+            f"{done['failed_presses']} failed, {done['moved_presses']} moved down the wall")
 
 
 def main() -> None:
