@@ -8,12 +8,12 @@ from scipy.spatial.transform import Rotation
 from sponge.cli import main
 from sponge.exceptions import InputError
 from sponge.robot.export import export_plan, parse_pose, tcp_pose
-from sponge.robot.panda import Panda
+from sponge.robot.arm import ARMS, Arm, arm_spec, robots_folder
 
 
 @pytest.fixture(scope="module")
 def panda():
-    return Panda()
+    return Arm("panda")
 
 
 @pytest.fixture(scope="module")
@@ -43,26 +43,35 @@ def test_pose_parsing_accepts_rigid_transforms_only(tmp_path):
         parse_pose("1,2,3")
 
 
-def test_export_poses_are_reached_within_the_joint_limits(tmp_path, plate_plan, panda):
+@pytest.mark.parametrize("robot", ["panda", "ur5", "xarm7", "ur5.urdf"])
+def test_export_poses_are_reached_within_the_joint_limits(tmp_path, plate_plan, robot):
     out = tmp_path / "robot"
-    assert main(["export", "--plan", str(plate_plan), "--object-pose", "0.5,0,0.02,0,0,0,1", "--out", str(out),
-                 "--json"]) == 0
+    args = ["export", "--plan", str(plate_plan), "--object-pose", "0.5,0,0.02,0,0,0,1", "--out", str(out), "--json"]
+    if robot.endswith(".urdf"):  # any arm as a URDF file and its tool frame: here the UR5's own
+        arm = Arm(arm_spec(str(robots_folder() / ARMS["ur5"].urdf), "tool0"))
+        args += ["--robot", str(robots_folder() / ARMS["ur5"].urdf), "--tip-frame", "tool0"]
+    else:
+        arm = Arm(robot)
+        args += ["--robot", robot]
+    assert main(args) == 0
     trajectory = json.loads((out / "trajectory.json").read_text())
     record = json.loads(plate_plan.read_text())
     summary = trajectory["summary"]
     assert summary["waypoints"] == len(record["waypoints"]) and summary["reachable"] >= summary["waypoints"] - 2
+    assert len(trajectory["joint_names"]) == len(trajectory["start_joints"]) == arm.joints == (6 if "ur5" in robot else 7)
     for w, planned in zip(trajectory["waypoints"], record["waypoints"]):
         if not w["reachable"]:
             continue
         for phase, lift in (("approach", 0.05), ("press", 0.0), ("retreat", 0.05)):
             q = np.asarray(w["phases"][phase]["joints"])
-            assert np.all(q >= panda.lower[:7] - 1e-9) and np.all(q <= panda.upper[:7] + 1e-9)
-            reached = panda.forward(q)
+            assert np.all(q >= arm.lower - 1e-9) and np.all(q <= arm.upper + 1e-9)
+            reached = arm.forward(q)
             assert np.allclose(reached[:3, 3], w["phases"][phase]["position"], atol=2e-4)
             expected = np.asarray(planned["position"]) + lift * np.asarray(planned["normal"]) + [0.5, 0, 0.02]
             assert np.allclose(reached[:3, 3], expected, atol=2e-4)
             assert np.allclose(reached[:3, 2], -np.asarray(planned["normal"]), atol=2e-3)  # pushes along -normal
     rows = list(csv.reader(open(out / "joints.csv")))
+    assert rows[0][3:3 + arm.joints + 1] == [f"q{i + 1}" for i in range(arm.joints)] + ["x"]
     assert rows[1][2] == "start" and len(rows) == 2 + 3 * summary["reachable"]
 
 
@@ -93,5 +102,14 @@ def test_export_refuses_unreachable_everything_and_bad_poses(capsys, tmp_path, p
     assert "none of the" in err and len(err.strip().splitlines()) == 1 and not out.exists()
     assert main(["export", "--plan", str(plate_plan), "--object-pose", "0.5,0,0,0,0,0,0", "--out", str(out)]) == 2
     assert "unit quaternion" in capsys.readouterr().err
-    assert main(["export", "--plan", str(plate_plan), "--robot", "ur5", "--object-pose", "0.5,0,0,0,0,0,1",
-                 "--out", str(out)]) == 2
+    urdf = str(robots_folder() / ARMS["ur5"].urdf)
+    for args, needle in ((["--robot", "kuka"], "unknown --robot 'kuka'"),
+                         (["--robot", str(tmp_path / "arm.urdf"), "--tip-frame", "tool0"], "does not exist"),
+                         (["--robot", urdf], "needs --tip-frame"),
+                         (["--robot", urdf, "--tip-frame", "hand"], "no frame 'hand'"),
+                         (["--robot", "ur5", "--start-joints", "0,1"], "has 6 joints"),
+                         (["--robot", "ur5", "--start-joints", "9,0,0,0,0,0"], "outside the ur5's joint limits")):
+        assert main(["export", "--plan", str(plate_plan), "--object-pose", "0.5,0,0,0,0,0,1", "--out", str(out),
+                     *args]) == 2
+        err = capsys.readouterr().err
+        assert needle in err and len(err.strip().splitlines()) == 1 and not out.exists()

@@ -586,21 +586,24 @@ def cmd_image_coverage(args) -> int:
 
 def cmd_export(args) -> int:
     from sponge.plan.plan_file import read_plan
+    from sponge.robot.arm import Arm, arm_spec
     from sponge.robot.export import export_plan, parse_pose, write_trajectory
-    from sponge.robot.panda import Panda
 
-    if args.robot != "panda":
-        raise SpongeError(f"unknown --robot {args.robot!r}; supported: panda")
+    start = None if args.start_joints is None else _floats(args.start_joints, None, "--start-joints")
+    spec = arm_spec(args.robot, args.tip_frame, start)
     _out_folder(args.out, "--out", "trajectory.json and joints.csv")
     record = read_plan(args.plan)
     pose = parse_pose(args.object_pose)
     # The hand holds the sponge by its top: the pressing face is one sponge thickness beyond it.
     offset = record["sponge"]["size"][2] if args.tool_offset is None else args.tool_offset
-    trajectory = export_plan(record, pose, Panda(tool_offset=_positive(offset, "--tool-offset", "m")))
+    trajectory = export_plan(record, pose, Arm(spec, tool_offset=_positive(offset, "--tool-offset", "m")))
     summary = trajectory["summary"]
     if summary["waypoints"] and not summary["reachable"]:
-        raise SpongeError(f"none of the {summary['waypoints']} waypoints is reachable by the Panda with the object "
-                          "at --object-pose; place the object within about 0.3-0.8 m of the robot's base")
+        near, far = spec.reach
+        where = (f"within about {near:g}-{far:g} m of the robot's base" if math.isfinite(far)
+                 else "within the arm's reach")
+        raise SpongeError(f"none of the {summary['waypoints']} waypoints is reachable by the {spec.name} with the "
+                          f"object at --object-pose; place the object {where}")
     write_trajectory(args.out, trajectory)
     if args.json:
         print(json.dumps(summary | {"out": args.out}))
@@ -794,9 +797,14 @@ def build_parser() -> argparse.ArgumentParser:
     ic.add_argument("--json", action="store_true")
     ic.set_defaults(func=cmd_image_coverage)
 
-    ex = sub.add_parser("export", help="the plan as robot poses and joint angles (Franka Panda)")
+    ex = sub.add_parser("export", help="the plan as robot poses and joint angles (Franka Panda, UR, xArm or a URDF)")
     ex.add_argument("--plan", required=True, help="plan.json written by 'sponge plan'")
-    ex.add_argument("--robot", default="panda", help="panda (the Franka Emika Panda)")
+    ex.add_argument("--robot", default="panda",
+                    help="panda, ur3, ur5, ur10, xarm7 (example-robot-data's URDFs) or a .urdf file (with --tip-frame)")
+    ex.add_argument("--tip-frame", help="the URDF frame that holds the sponge, z toward the dish (named arms: "
+                    "panda_hand_tcp, tool0, link_eef)")
+    ex.add_argument("--start-joints", help="joint angles the trajectory starts from and the IK tries first, comma "
+                    "separated (rad; default: the arm's usual start pose, or the middle of its joint ranges)")
     ex.add_argument("--object-pose", required=True,
                     help="the plan's frame in the robot's base frame: x,y,z,qx,qy,qz,qw, or a file with a 4x4 matrix")
     ex.add_argument("--tool-offset", type=float,

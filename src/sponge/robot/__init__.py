@@ -1,1 +1,1 @@
-"""Taking a plan to a real robot: the Franka Panda's kinematics and the trajectory export."""
+"""Taking a plan to a real robot: arms' kinematics from their URDFs and the trajectory export."""

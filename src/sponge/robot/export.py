@@ -1,7 +1,7 @@
 """A plan in the robot's base frame: approach, press and retreat poses and the joint angles for each.
 
-Tool convention on the robot: the hand's TCP frame has z pointing out of the hand toward the dish
-(the approach direction, -normal), x along the sponge's long side; so the TCP rotation is the plan's
+Tool convention on the robot: the arm's tool frame (``robot.arm``) has z pointing out of the tool toward
+the dish (the approach direction, -normal), x along the sponge's long side; so the TCP rotation is the plan's
 tool rotation turned half a turn about its x axis.
 """
 
@@ -16,7 +16,7 @@ from scipy.spatial.transform import Rotation
 
 from sponge.exceptions import InputError
 from sponge.plan.plan_file import write_json
-from sponge.robot.panda import READY, Panda
+from sponge.robot.arm import Arm
 from sponge.sim.frames import tool_rotation
 
 PHASES = ("approach", "press", "retreat")
@@ -80,12 +80,12 @@ def _pose_record(pose: np.ndarray) -> dict:
             "quaternion": np.round(Rotation.from_matrix(pose[:3, :3]).as_quat(), 8).tolist()}
 
 
-def export_plan(record: dict, object_pose: np.ndarray, panda: Panda | None = None) -> dict:
+def export_plan(record: dict, object_pose: np.ndarray, arm: Arm | None = None) -> dict:
     """Base-frame poses and joint angles of every waypoint of a plan record; half-turned where needed."""
-    panda = panda or Panda()
+    arm = arm or Arm("panda")
     approach, retreat = record.get("approach_offset_m", 0.05), record.get("retreat_offset_m", 0.05)
     lifts = {"approach": approach, "press": 0.0, "retreat": retreat}
-    previous = READY
+    previous = arm.start
     waypoints = []
     for w in record["waypoints"]:
         entry = {"order": w["order"], "cloud_index": w["cloud_index"], "reachable": False, "yaw_flipped": False}
@@ -94,7 +94,7 @@ def export_plan(record: dict, object_pose: np.ndarray, panda: Panda | None = Non
             phases, q = {}, previous
             for phase in PHASES:
                 pose = tcp_pose(object_pose, w["position"], w["normal"], yaw, lifts[phase])
-                q = panda.inverse(pose, panda.guesses(q, seed=w["order"]))
+                q = arm.inverse(pose, arm.guesses(q, seed=w["order"]))
                 if q is None:
                     break
                 phases[phase] = {**_pose_record(pose), "joints": np.round(q, 6).tolist()}
@@ -111,9 +111,10 @@ def export_plan(record: dict, object_pose: np.ndarray, panda: Panda | None = Non
                "unreachable": len(waypoints) - len(reachable),
                "yaw_flipped": sum(w["yaw_flipped"] for w in reachable),
                "unreachable_orders": [w["order"] for w in waypoints if not w["reachable"]]}
-    return {"schema": "sponge.trajectory/1", "robot": "panda", "object_pose": np.round(object_pose, 9).tolist(),
-            "start_joints": READY.tolist(), "press_force_n": record["press"]["force"],
-            "tool_offset_m": panda.tool_offset, "summary": summary,
+    return {"schema": "sponge.trajectory/1", "robot": arm.name, "tip_frame": arm.spec.tip,
+            "joint_names": arm.joint_names, "object_pose": np.round(object_pose, 9).tolist(),
+            "start_joints": arm.start.tolist(), "press_force_n": record["press"]["force"],
+            "tool_offset_m": arm.tool_offset, "summary": summary,
             "waypoints": waypoints}
 
 
@@ -125,7 +126,8 @@ def write_trajectory(out: str | Path, trajectory: dict) -> None:
     tmp = out / ".joints.csv.tmp"
     with open(tmp, "w", newline="") as f:
         writer = csv.writer(f)
-        writer.writerow(["step", "waypoint", "phase", *[f"q{i + 1}" for i in range(7)], "x", "y", "z",
+        joints = len(trajectory["start_joints"])
+        writer.writerow(["step", "waypoint", "phase", *[f"q{i + 1}" for i in range(joints)], "x", "y", "z",
                          "qx", "qy", "qz", "qw"])
         writer.writerow([0, "", "start", *trajectory["start_joints"], *[""] * 7])
         step = 1
