@@ -118,3 +118,89 @@ def test_scans_without_a_dish_are_refused(capsys, tmp_path):
     assert not (tmp_path / "o").exists()
     assert main(["plan", "--cloud", str(tmp_path / "table.npy"), "--crop", "1,2,3", "--out", str(tmp_path / "o")]) == 2
     assert "--crop" in capsys.readouterr().err
+
+
+def _depth_image(points, width=320, height=240, fov_deg=50.0):
+    """``render_scan``'s points (one per pixel centre) back on its pixel grid, in millimetres, and the intrinsics."""
+    focal = (width / 2) / np.tan(np.radians(fov_deg) / 2)
+    cx, cy = width / 2 - 0.5, height / 2 - 0.5
+    u = np.rint(points[:, 0] / points[:, 2] * focal + cx).astype(int)
+    v = np.rint(points[:, 1] / points[:, 2] * focal + cy).astype(int)
+    depth = np.zeros((height, width), np.uint16)
+    depth[v, u] = np.rint(points[:, 2] * 1000).astype(np.uint16)
+    return depth, (focal, focal, cx, cy)
+
+
+def _write_png(path, image):
+    import open3d as o3d
+
+    o3d.io.write_image(str(path), o3d.geometry.Image(np.ascontiguousarray(image)))
+
+
+def test_a_depth_image_gives_the_scan_its_points_and_the_same_dish(tmp_path):
+    import json
+
+    from scipy.spatial import cKDTree
+
+    from sponge.perception.depth_image import parse_intrinsics, read_depth_image
+    from sponge.perception.scan import read_scan_view
+
+    dish = make_dish("bowl")
+    points, _ = render_scan(dish, eye=(0.15, -0.3, 0.5), noise=0.001, outliers=0.0, seed=1)
+    depth, intrinsics = _depth_image(points)
+    assert np.count_nonzero(depth) == len(points)  # one point per pixel
+    _write_png(tmp_path / "depth.png", depth)
+    fx, fy, cx, cy = intrinsics
+    (tmp_path / "o3d.json").write_text(json.dumps({"width": 320, "height": 240,
+                                                   "intrinsic_matrix": [fx, 0, 0, 0, fy, 0, cx, cy, 1]}))
+    (tmp_path / "rs.json").write_text(json.dumps({"fx": fx, "fy": fy, "ppx": cx, "ppy": cy}))
+    for given in (f"{fx},{fy},{cx},{cy}", str(tmp_path / "o3d.json"), str(tmp_path / "rs.json")):
+        assert np.allclose(parse_intrinsics(given), intrinsics)
+    back = read_depth_image(tmp_path / "depth.png", intrinsics)
+    assert len(back) == len(points)
+    gap, _ = cKDTree(back).query(points)
+    assert gap.max() < 0.6e-3  # the millimetre steps of the depth, and no more
+    # Segmented as the points themselves are: the same dish, to the millimetres of the depth's rounding.
+    np.save(tmp_path / "scan.npy", points)
+    from_png, png_source = read_scan_view(tmp_path / "depth.png", intrinsics=intrinsics)
+    from_npy, _ = read_scan_view(tmp_path / "scan.npy")
+    assert abs(png_source["segmentation"]["dish"] - len(from_npy.points)) < 0.02 * len(from_npy.points)
+    assert png_source["depth_image"] == {"intrinsics": list(intrinsics), "depth_scale": 1000.0}
+    out = tmp_path / "plan"
+    assert main(["plan", "--cloud", str(tmp_path / "depth.png"), "--intrinsics", str(tmp_path / "o3d.json"),
+                 "--centres", "48", "--target", "0.95", "--out", str(out), "--json"]) == 0
+    record = read_plan(out / "plan.json")
+    assert record["summary"]["predicted_coverage"] >= 0.95
+    assert record["dish"]["source"]["segmentation"]["floor"] > 300
+    # Another depth unit: tenths of a millimetre (--depth-scale 10000).
+    _write_png(tmp_path / "fine.png", np.rint(depth.astype(float) * 10).astype(np.uint16))
+    assert np.allclose(read_depth_image(tmp_path / "fine.png", intrinsics, 10000.0), back)
+
+
+def test_bad_depth_images_and_intrinsics_are_refused(capsys, tmp_path):
+    depth = np.zeros((24, 32), np.uint16)
+    _write_png(tmp_path / "empty.png", depth)
+    _write_png(tmp_path / "gray.png", np.full((24, 32), 128, np.uint8))
+    depth[10:14, 10:14] = 500
+    _write_png(tmp_path / "small.png", depth)
+    np.save(tmp_path / "scan.npy", np.random.default_rng(0).uniform(0, 1, (100, 3)))
+    (tmp_path / "none.json").write_text('{"width": 32}')
+    out = tmp_path / "o"
+    for args, needle in ((["--cloud", str(tmp_path / "small.png")], "needs --intrinsics"),
+                         (["--cloud", str(tmp_path / "gray.png"), "--intrinsics", "30,30,16,12"], "not a 16-bit"),
+                         (["--cloud", str(tmp_path / "empty.png"), "--intrinsics", "30,30,16,12"], "no valid pixel"),
+                         (["--cloud", str(tmp_path / "small.png"), "--intrinsics", "30,30,16"], "fx,fy,cx,cy"),
+                         (["--cloud", str(tmp_path / "small.png"), "--intrinsics", "0,30,16,12"], "positive finite"),
+                         (["--cloud", str(tmp_path / "small.png"), "--intrinsics", str(tmp_path / "none.json")],
+                          "no camera intrinsics"),
+                         (["--cloud", str(tmp_path / "small.png"), "--intrinsics", "30,30,16,12", "--depth-scale", "-1"],
+                          "--depth-scale must be"),
+                         (["--cloud", str(tmp_path / "scan.npy"), "--intrinsics", "30,30,16,12"], "is for a depth image"),
+                         (["--cloud", str(tmp_path / "scan.npy"), "--depth-scale", "1000"], "is for a depth image"),
+                         (["--cloud", str(tmp_path / "small.png"), "--intrinsics", "30,30,16,12", "--segmented"],
+                          "leave out --segmented"),
+                         (["--dish", "bowl", "--intrinsics", "30,30,16,12"], "describe a --cloud file")):
+        assert main(["plan", *args, "--out", str(out)]) == 2, args
+        err = capsys.readouterr().err
+        assert needle in err and len(err.strip().splitlines()) == 1, (args, err)
+    assert not out.exists()

@@ -309,9 +309,12 @@ def cmd_plan(args) -> int:
         raise SpongeError(f"unknown --planner {args.planner!r}; use one of {', '.join(PLANNERS)}")
     if (args.dish is None) == (args.cloud is None):
         raise SpongeError("give exactly one of --dish NAME|MESH and --cloud FILE")
-    if args.dish is not None and (args.crop or args.camera_pos or args.segmented):
-        raise SpongeError("--crop, --camera-pos and --segmented describe a --cloud file; a --dish is seen by "
-                          "the built-in camera")
+    if args.dish is not None and (args.crop or args.camera_pos or args.segmented or args.intrinsics):
+        raise SpongeError("--crop, --camera-pos, --intrinsics and --segmented describe a --cloud file; a --dish is "
+                          "seen by the built-in camera")
+    if args.segmented and args.intrinsics:
+        raise SpongeError("--segmented takes a cloud of the dish alone; a depth image (--intrinsics) is a scan of "
+                          "the scene: leave out --segmented")
     if args.cloud is not None and args.place:
         raise SpongeError("--place moves a --dish; a --cloud is planned where it was scanned")
     settings = PlanSettings(planner=args.planner, target=_target(args.target), centres=args.centres,
@@ -333,10 +336,15 @@ def cmd_plan(args) -> int:
         view, source = read_cloud_view(args.cloud, args.up_axis, camera)
         name = Path(args.cloud).stem
     elif args.cloud is not None:
+        from sponge.perception.depth_image import DEPTH_SCALE, is_depth_image, parse_intrinsics
         from sponge.perception.scan import read_scan_view
 
         crop = _floats(args.crop, 6, "--crop") if args.crop else None
-        view, source = read_scan_view(args.cloud, camera or (0.0, 0.0, 0.0), crop)
+        intrinsics = parse_intrinsics(args.intrinsics) if args.intrinsics else None
+        if args.depth_scale is not None and not is_depth_image(args.cloud):
+            raise SpongeError(f"--depth-scale is for a depth image (.png); {args.cloud!r} already holds points in metres")
+        view, source = read_scan_view(args.cloud, camera or (0.0, 0.0, 0.0), crop, intrinsics,
+                                      DEPTH_SCALE if args.depth_scale is None else args.depth_scale)
         name = Path(args.cloud).stem
     else:
         from sponge.geometry.mesh_io import resolve_dish
@@ -689,7 +697,12 @@ def build_parser() -> argparse.ArgumentParser:
 
     pl = sub.add_parser("plan", help="plan presses that cover a dish, and their order")
     pl.add_argument("--dish", help="bowl, plate, pan, square, or a mesh file (OBJ/STL/PLY)")
-    pl.add_argument("--cloud", help="a depth scan of the dish on its table instead (.npy/.xyz/.ply/.pcd, metres)")
+    pl.add_argument("--cloud", help="a depth scan of the dish on its table instead (.npy/.xyz/.ply/.pcd, metres, "
+                    "or a 16-bit depth image .png with --intrinsics)")
+    pl.add_argument("--intrinsics", help="fx,fy,cx,cy (pixels) of a depth image --cloud, or a JSON file (Open3D's "
+                    "intrinsic_matrix, or fx, fy, cx/ppx, cy/ppy)")
+    pl.add_argument("--depth-scale", type=float,
+                    help="a depth image's units per metre (default 1000: millimetres)")
     pl.add_argument("--camera-pos", help="X,Y,Z: the sensor's position in the scan's frame (default 0,0,0: "
                     "the sensor's own frame)")
     pl.add_argument("--crop", help="XMIN,YMIN,ZMIN,XMAX,YMAX,ZMAX: keep only this box of the scan (m)")

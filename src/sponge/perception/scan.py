@@ -7,7 +7,7 @@ table's plane took it (``dish_floor``), and express it in the *table frame*: ori
 under the dish, Z along the table's normal toward the camera, X along the sensor's x axis laid on
 the table. The dish's points are moved onto local quadrics (``smoothing``: the sensor's noise off
 them), normals estimated and oriented toward the camera (a ``View``), and the cloud is thinned to N
-points.
+points. A depth image is first turned into the sensor's points (``depth_image.py``).
 """
 
 from __future__ import annotations
@@ -19,6 +19,7 @@ import numpy as np
 from sponge.exceptions import InputError
 from sponge.perception.camera import PointCloud, View
 from sponge.perception.cloud_io import view_from_points
+from sponge.perception.depth_image import DEPTH_SCALE, is_depth_image, read_depth_image
 from sponge.perception.smoothing import SMOOTHING_NEIGHBOURS, smoothed_if_dense
 
 
@@ -203,24 +204,41 @@ def table_frame(normal: np.ndarray, offset: float, dish: np.ndarray) -> np.ndarr
     return transform
 
 
-def load_scan(path, camera_position=(0.0, 0.0, 0.0), crop=None, n_points: int = 2048) -> tuple[PointCloud, dict]:
-    """The dish's cloud from a scene scan file (any format ``read_points`` takes), and its ``source``."""
-    view, source = read_scan_view(path, camera_position, crop)
+def load_scan(path, camera_position=(0.0, 0.0, 0.0), crop=None, n_points: int = 2048, intrinsics=None,
+              depth_scale: float = DEPTH_SCALE) -> tuple[PointCloud, dict]:
+    """The dish's cloud from a scene scan file (any format ``read_points`` takes, or a depth image with its
+    ``intrinsics``), and its ``source``."""
+    view, source = read_scan_view(path, camera_position, crop, intrinsics, depth_scale)
     return view.cloud(n_points), source
 
 
-def read_scan_view(path, camera_position=(0.0, 0.0, 0.0), crop=None) -> tuple[View, dict]:
-    """``load_scan`` before the thinning: the dish cut out of the scan as a ``View``, and its ``source``."""
+def read_scan_view(path, camera_position=(0.0, 0.0, 0.0), crop=None, intrinsics=None,
+                   depth_scale: float = DEPTH_SCALE) -> tuple[View, dict]:
+    """``load_scan`` before the thinning: the dish cut out of the scan as a ``View``, and its ``source``.
+
+    ``intrinsics``: (fx, fy, cx, cy) of a depth image (``depth_image.py``), which it needs and nothing
+    else takes.
+    """
     import hashlib
     from pathlib import Path
 
     from sponge.perception.cloud_io import read_points
 
-    points, _ = read_points(path)  # a scene's normals are re-estimated on the dish alone
+    if is_depth_image(path):
+        if intrinsics is None:
+            raise InputError(f"the depth image {str(path)!r} needs --intrinsics fx,fy,cx,cy (or a JSON file) "
+                             "to be turned into points")
+        points = read_depth_image(path, intrinsics, depth_scale)
+    elif intrinsics is not None:
+        raise InputError(f"--intrinsics is for a depth image (.png); {str(path)!r} already holds points")
+    else:
+        points, _ = read_points(path)  # a scene's normals are re-estimated on the dish alone
     segmented = segment_scan(points, camera_position, ScanSpec(crop=None if crop is None else tuple(crop)))
     source = {"cloud_path": str(Path(path).resolve()), "sha256": hashlib.sha256(Path(path).read_bytes()).hexdigest(),
               "scan_to_dish": np.round(segmented.scan_to_table, 9).tolist(),
               "camera_position": [float(v) for v in camera_position], "segmentation": segmented.counts,
               "table_spread_mm": round(segmented.table_spread * 1000, 3),
               "smoothing": segmented.smoothing}
+    if intrinsics is not None:
+        source["depth_image"] = {"intrinsics": [float(v) for v in intrinsics], "depth_scale": float(depth_scale)}
     return segmented.view, source
