@@ -7,7 +7,8 @@ Each dish is planned as `sponge plan --dish D --confidence 0.9 --target 0.975 --
 plans it (bundled model); the plan is exported (`sponge export`) with the dish standing on the
 robot's base plane, `--distances` metres in front of the base (along its x), unturned. Per arm and
 distance: waypoints reached (all three phases, the sponge half turned where needed) over all dishes,
-how many needed the half turn, and the median IK time per waypoint.
+how many are half turned, the largest joint turn within a waypoint (approach -> press -> retreat)
+and between waypoints, and the median IK time per waypoint.
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ import numpy as np
 from sponge.cli import main as sponge
 from sponge.plan.plan_file import read_plan
 from sponge.robot.arm import Arm
-from sponge.robot.export import export_plan
+from sponge.robot.export import export_plan, joint_steps
 
 SHARED = Path(os.environ.get("SPONGE_OBJECTS", Path(__file__).resolve().parents[2] / "shared" / "objects"))
 
@@ -49,7 +50,8 @@ def main():
             plans[Path(dish).stem] = read_plan(out / "plan.json")
     total = sum(len(r["waypoints"]) for r in plans.values())
     print(f"{total} waypoints on {', '.join(plans)}")
-    print(f"{'arm':7s} {'distance m':>10s} {'reached':>9s} {'half turned':>11s} {'ms / waypoint':>13s}")
+    print(f"{'arm':7s} {'distance m':>10s} {'reached':>9s} {'half turned':>11s} {'within rad':>10s} "
+          f"{'between rad':>11s} {'ms / waypoint':>13s}")
     rows = []
     for robot in args.robots.split(","):
         arm = Arm(robot)
@@ -57,17 +59,23 @@ def main():
             pose = np.eye(4)
             pose[0, 3] = distance
             reached = flipped = 0
+            within = between = 0.0
             times = []
             for record in plans.values():
                 tic = time.perf_counter()
-                summary = export_plan(record, pose, arm)["summary"]
+                trajectory = export_plan(record, pose, arm)
+                summary = trajectory["summary"]
                 times.append(1000 * (time.perf_counter() - tic) / max(1, summary["waypoints"]))
                 reached += summary["reachable"]
                 flipped += summary["yaw_flipped"]
+                steps = joint_steps(trajectory)
+                between, within = max(between, steps[0]), max(within, steps[1])
             row = dict(arm=robot, distance_m=distance, reached=reached, waypoints=total, half_turned=flipped,
+                       max_step_within_rad=round(within, 3), max_step_between_rad=round(between, 3),
                        ms_per_waypoint=round(statistics.median(times), 2))
             rows.append(row)
-            print(f"{robot:7s} {distance:10.2f} {reached:4d}/{total:<4d} {flipped:11d} {row['ms_per_waypoint']:13.1f}")
+            print(f"{robot:7s} {distance:10.2f} {reached:4d}/{total:<4d} {flipped:11d} {within:10.2f} {between:11.2f} "
+                  f"{row['ms_per_waypoint']:13.1f}")
     print(json.dumps(rows))
 
 

@@ -7,7 +7,7 @@ from scipy.spatial.transform import Rotation
 
 from sponge.cli import main
 from sponge.exceptions import InputError
-from sponge.robot.export import export_plan, parse_pose, tcp_pose
+from sponge.robot.export import export_plan, joint_steps, parse_pose, tcp_pose
 from sponge.robot.arm import ARMS, Arm, arm_spec, robots_folder
 
 
@@ -70,9 +70,30 @@ def test_export_poses_are_reached_within_the_joint_limits(tmp_path, plate_plan, 
             expected = np.asarray(planned["position"]) + lift * np.asarray(planned["normal"]) + [0.5, 0, 0.02]
             assert np.allclose(reached[:3, 3], expected, atol=2e-4)
             assert np.allclose(reached[:3, 2], -np.asarray(planned["normal"]), atol=2e-3)  # pushes along -normal
+    assert summary["max_joint_step_within_rad"] == pytest.approx(joint_steps(trajectory)[1], abs=1e-4)
+    assert summary["max_joint_step_within_rad"] < 1.0
     rows = list(csv.reader(open(out / "joints.csv")))
     assert rows[0][3:3 + arm.joints + 1] == [f"q{i + 1}" for i in range(arm.joints)] + ["x"]
     assert rows[1][2] == "start" and len(rows) == 2 + 3 * summary["reachable"]
+
+
+@pytest.mark.parametrize("robot", ["panda", "ur5"])
+def test_the_arm_moves_along_each_approach_and_retreat_without_jumping_to_another_branch(plate_plan, robot):
+    # Each phase is solved from the one before it only: the approach, the press 5 cm below it and the
+    # retreat are one short joint motion. Solved with restarts, the IK had the Panda turn a joint by
+    # 5.4 rad between the approach and the press of one waypoint at 45 cm, the UR5 3.7 rad at 60 cm.
+    record, arm = json.loads(plate_plan.read_text()), Arm(robot)
+    for distance in (0.3, 0.45, 0.6):
+        pose = np.eye(4)
+        pose[0, 3] = distance
+        trajectory = export_plan(record, pose, arm)
+        between, within = joint_steps(trajectory)
+        assert trajectory["summary"]["reachable"] >= len(record["waypoints"]) - 2
+        assert within < 1.0, (distance, within)
+        assert trajectory["summary"]["max_joint_step_between_rad"] == pytest.approx(between, abs=1e-4)
+        for w in trajectory["waypoints"]:  # the half turn that moves the arm least from the waypoint before
+            assert not w["reachable"] or np.isclose(w["yaw_deg"] % 360,
+                                                   (record["waypoints"][w["order"]]["yaw_deg"] + 180 * w["yaw_flipped"]) % 360)
 
 
 def test_a_waypoint_out_of_reach_is_tried_half_turned_and_otherwise_reported(panda):
@@ -91,8 +112,8 @@ def test_a_waypoint_out_of_reach_is_tried_half_turned_and_otherwise_reported(pan
     press = panda.forward(turned["phases"]["press"]["joints"])
     assert np.allclose(press, tcp_pose(np.eye(4), [0.35, 0, 0.05], wall, np.radians(210.0), 0.0), atol=1e-3)
     assert not far["reachable"] and "joints" not in far["phases"]["press"]
-    assert trajectory["summary"] == {"waypoints": 2, "reachable": 1, "unreachable": 1, "yaw_flipped": 1,
-                                     "unreachable_orders": [1]}
+    summary = {k: v for k, v in trajectory["summary"].items() if not k.startswith("max_joint_step")}
+    assert summary == {"waypoints": 2, "reachable": 1, "unreachable": 1, "yaw_flipped": 1, "unreachable_orders": [1]}
 
 
 def test_export_refuses_unreachable_everything_and_bad_poses(capsys, tmp_path, plate_plan):

@@ -617,7 +617,9 @@ def cmd_export(args) -> int:
         print(json.dumps(summary | {"out": args.out}))
         return 0
     print(f"{summary['reachable']} of {summary['waypoints']} waypoints reachable ({summary['yaw_flipped']} with the "
-          f"sponge turned half a turn), unreachable: {summary['unreachable_orders'] or 'none'}")
+          f"sponge turned half a turn), unreachable: {summary['unreachable_orders'] or 'none'}; largest joint turn "
+          f"{summary['max_joint_step_within_rad']:.2f} rad within a waypoint, "
+          f"{summary['max_joint_step_between_rad']:.2f} rad between waypoints")
     print(f"wrote {args.out}/trajectory.json and {args.out}/joints.csv")
     return 0
 

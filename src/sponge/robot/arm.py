@@ -43,11 +43,11 @@ class ArmSpec:
 ARMS = {
     "panda": ArmSpec("panda", "panda_description/urdf/panda.urdf", "panda_hand_tcp",
                      (0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785), (0.3, 0.8)),
-    "ur3": ArmSpec("ur3", "ur_description/urdf/ur3_joint_limited_robot.urdf", "tool0",
+    "ur3": ArmSpec("ur3", "ur_description/urdf/ur3_robot.urdf", "tool0",
                    (0.0, -1.571, 1.571, -1.571, -1.571, 0.0), (0.15, 0.45)),
-    "ur5": ArmSpec("ur5", "ur_description/urdf/ur5_joint_limited_robot.urdf", "tool0",
+    "ur5": ArmSpec("ur5", "ur_description/urdf/ur5_robot.urdf", "tool0",
                    (0.0, -1.571, 1.571, -1.571, -1.571, 0.0), (0.25, 0.8)),
-    "ur10": ArmSpec("ur10", "ur_description/urdf/ur10_joint_limited_robot.urdf", "tool0",
+    "ur10": ArmSpec("ur10", "ur_description/urdf/ur10_robot.urdf", "tool0",
                     (0.0, -1.571, 1.571, -1.571, -1.571, 0.0), (0.35, 1.2)),
     "xarm7": ArmSpec("xarm7", "xarm_description/urdf/xarm7.urdf", "link_eef",
                      (0.0, 0.0, 0.0, 1.571, 0.0, 1.571, 0.0), (0.25, 0.65)),
@@ -146,16 +146,22 @@ class Arm:
         return self.data.oMf[self.frame].homogeneous.copy()
 
     def inverse(self, target: np.ndarray, guesses, tolerance=(1e-4, 1e-3), iterations: int = 300,
-                damping: float = 1e-6) -> np.ndarray | None:
+                damping: float = 1e-6, max_step: float = 0.2, rest_gain: float = 0.2) -> np.ndarray | None:
         """Joint angles within the limits that put the sponge's face at ``target`` (4x4), or None.
 
         Damped least squares from each guess in turn (the first that converges wins); joints are
-        kept inside their limits at every step.
+        kept inside their limits at every step, and no joint turns by more than ``max_step`` radians
+        a step, so the solution is the one the guess leads to, not one a long step jumped to. An arm
+        with more joints than the six a pose fixes (the Panda, the xArm 7) is pulled, in the task's
+        null space, toward the guess it started from by ``rest_gain`` of the difference a step: it
+        ends as near its guess as the pose allows instead of drifting along its self-motion.
         """
         pin = self._pin
         goal = pin.SE3(np.asarray(target[:3, :3], dtype=float), np.asarray(target[:3, 3], dtype=float))
+        redundant = self.model.nv > 6
         for guess in guesses:
-            q = np.clip(np.asarray(guess, dtype=float), self.lower, self.upper)
+            rest = np.clip(np.asarray(guess, dtype=float), self.lower, self.upper)
+            q = rest.copy()
             for _ in range(iterations):
                 pin.framesForwardKinematics(self.model, self.data, q)
                 offset = self.data.oMf[self.frame].actInv(goal)
@@ -164,7 +170,14 @@ class Arm:
                     return q
                 jacobian = pin.computeFrameJacobian(self.model, self.data, q, self.frame, pin.LOCAL)
                 jacobian = pin.Jlog6(offset) @ jacobian
-                step = jacobian.T @ np.linalg.solve(jacobian @ jacobian.T + damping * np.eye(6), error)
+                gram = jacobian @ jacobian.T + damping * np.eye(6)
+                step = jacobian.T @ np.linalg.solve(gram, error)
+                if redundant:
+                    pull = rest_gain * (rest - q)
+                    step += pull - jacobian.T @ np.linalg.solve(gram, jacobian @ pull)
+                largest = np.abs(step).max()
+                if largest > max_step:
+                    step *= max_step / largest
                 q = np.clip(pin.integrate(self.model, q, step), self.lower, self.upper)
         return None
 

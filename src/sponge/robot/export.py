@@ -81,7 +81,12 @@ def _pose_record(pose: np.ndarray) -> dict:
 
 
 def export_plan(record: dict, object_pose: np.ndarray, arm: Arm | None = None) -> dict:
-    """Base-frame poses and joint angles of every waypoint of a plan record; half-turned where needed."""
+    """Base-frame poses and joint angles of every waypoint of a plan record.
+
+    The sponge is symmetric under a half turn, so each waypoint is solved at its yaw and half turned
+    (the same press); the one whose joints move least from the previous waypoint's is kept (the
+    other where only one is reachable). Each phase starts from the previous phase's solution.
+    """
     arm = arm or Arm("panda")
     approach, retreat = record.get("approach_offset_m", 0.05), record.get("retreat_offset_m", 0.05)
     lifts = {"approach": approach, "press": 0.0, "retreat": retreat}
@@ -89,20 +94,20 @@ def export_plan(record: dict, object_pose: np.ndarray, arm: Arm | None = None) -
     waypoints = []
     for w in record["waypoints"]:
         entry = {"order": w["order"], "cloud_index": w["cloud_index"], "reachable": False, "yaw_flipped": False}
-        for flipped in (False, True):  # the sponge is symmetric: the same press turned half a turn
+        options = []
+        for flipped in (False, True):
             yaw = np.radians(w["yaw_deg"]) + (np.pi if flipped else 0.0)
-            phases, q = {}, previous
-            for phase in PHASES:
-                pose = tcp_pose(object_pose, w["position"], w["normal"], yaw, lifts[phase])
-                q = arm.inverse(pose, arm.guesses(q, seed=w["order"]))
-                if q is None:
-                    break
-                phases[phase] = {**_pose_record(pose), "joints": np.round(q, 6).tolist()}
-            if len(phases) == len(PHASES):
-                entry.update(reachable=True, yaw_flipped=flipped, yaw_deg=float(np.degrees(yaw)), phases=phases)
-                previous = np.asarray(phases["retreat"]["joints"])
-                break
-        if not entry["reachable"]:
+            poses = [tcp_pose(object_pose, w["position"], w["normal"], yaw, lifts[phase]) for phase in PHASES]
+            chain = _chain(arm, poses, arm.guesses(previous, seed=w["order"]))
+            if chain is not None:
+                phases = {phase: {**_pose_record(pose), "joints": np.round(q, 6).tolist()}
+                          for phase, pose, q in zip(PHASES, poses, chain)}
+                options.append((_joint_travel(previous, phases), flipped, yaw, phases))
+        if options:
+            _, flipped, yaw, phases = min(options, key=lambda option: option[0])
+            entry.update(reachable=True, yaw_flipped=flipped, yaw_deg=float(np.degrees(yaw)), phases=phases)
+            previous = np.asarray(phases["retreat"]["joints"])
+        else:
             entry["phases"] = {p: _pose_record(tcp_pose(object_pose, w["position"], w["normal"],
                                                        np.radians(w["yaw_deg"]), lifts[p])) for p in PHASES}
         waypoints.append(entry)
@@ -111,11 +116,49 @@ def export_plan(record: dict, object_pose: np.ndarray, arm: Arm | None = None) -
                "unreachable": len(waypoints) - len(reachable),
                "yaw_flipped": sum(w["yaw_flipped"] for w in reachable),
                "unreachable_orders": [w["order"] for w in waypoints if not w["reachable"]]}
-    return {"schema": "sponge.trajectory/1", "robot": arm.name, "tip_frame": arm.spec.tip,
-            "joint_names": arm.joint_names, "object_pose": np.round(object_pose, 9).tolist(),
-            "start_joints": arm.start.tolist(), "press_force_n": record["press"]["force"],
-            "tool_offset_m": arm.tool_offset, "summary": summary,
-            "waypoints": waypoints}
+    trajectory = {"schema": "sponge.trajectory/1", "robot": arm.name, "tip_frame": arm.spec.tip,
+                  "joint_names": arm.joint_names, "object_pose": np.round(object_pose, 9).tolist(),
+                  "start_joints": arm.start.tolist(), "press_force_n": record["press"]["force"],
+                  "tool_offset_m": arm.tool_offset, "summary": summary, "waypoints": waypoints}
+    between, within = joint_steps(trajectory)
+    summary.update(max_joint_step_between_rad=round(between, 4), max_joint_step_within_rad=round(within, 4))
+    return trajectory
+
+
+def _chain(arm: Arm, poses, guesses):
+    """Joint angles for the approach, press and retreat poses in turn, each phase solved from the one
+    before it only, so that the arm moves along its straight approach and retreat without a jump to
+    another branch of its inverse kinematics; the approach from each guess until a whole chain is
+    found (None if none is)."""
+    for guess in guesses:
+        chain = [arm.inverse(poses[0], [guess])]
+        for pose in poses[1:]:
+            if chain[-1] is None:
+                break
+            chain.append(arm.inverse(pose, [chain[-1]]))
+        if len(chain) == len(poses) and chain[-1] is not None:
+            return chain
+    return None
+
+
+def _joint_travel(previous, phases: dict) -> float:
+    """The largest joint turn (rad) along previous -> approach -> press -> retreat."""
+    path = np.array([previous, *(phases[p]["joints"] for p in PHASES)])
+    return float(np.abs(np.diff(path, axis=0)).max())
+
+
+def joint_steps(trajectory: dict) -> tuple[float, float]:
+    """The largest joint turn (rad) from one waypoint's retreat to the next one's approach (the first
+    from the start pose), and the largest within a waypoint's approach, press and retreat."""
+    between, within, previous = 0.0, 0.0, np.asarray(trajectory["start_joints"])
+    for w in trajectory["waypoints"]:
+        if not w["reachable"]:
+            continue
+        path = np.array([w["phases"][p]["joints"] for p in PHASES])
+        between = max(between, float(np.abs(path[0] - previous).max()))
+        within = max(within, float(np.abs(np.diff(path, axis=0)).max()))
+        previous = path[-1]
+    return between, within
 
 
 def write_trajectory(out: str | Path, trajectory: dict) -> None:
