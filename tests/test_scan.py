@@ -204,3 +204,51 @@ def test_bad_depth_images_and_intrinsics_are_refused(capsys, tmp_path):
         err = capsys.readouterr().err
         assert needle in err and len(err.strip().splitlines()) == 1, (args, err)
     assert not out.exists()
+
+
+def test_an_after_photo_by_the_scans_sensor_says_what_to_wipe_again(tmp_path, capsys):
+    from sponge.perception.depth_image import read_depth_image
+
+    dish = make_dish("bowl")
+    points, _ = render_scan(dish, eye=(0.15, -0.3, 0.5), noise=0.001, outliers=0.0, seed=1)
+    depth, intrinsics = _depth_image(points)
+    _write_png(tmp_path / "depth.png", depth)
+    first = tmp_path / "first"
+    assert main(["plan", "--cloud", str(tmp_path / "depth.png"), "--intrinsics", ",".join(map(str, intrinsics)),
+                 "--centres", "48", "--target", "0.95", "--out", str(first)]) == 0
+    record = read_plan(first / "plan.json")
+    # The photo after wiping: the marker left on the half of the dish at x > 0 (the plan's frame), as the
+    # sensor sees it: every depth pixel coloured by where its point lies on the dish.
+    scan_to_dish = np.asarray(record["dish"]["source"]["scan_to_dish"])
+    v, u = np.nonzero(depth)
+    seen = read_depth_image(tmp_path / "depth.png", intrinsics)  # the same pixels, in the same order
+    on_dish = seen @ scan_to_dish[:3, :3].T + scan_to_dish[:3, 3]
+    photo = np.full(depth.shape + (3,), 200, np.uint8)
+    photo[v[on_dish[:, 0] > 0], u[on_dish[:, 0] > 0]] = (30, 60, 220)  # blue marker
+    _write_png(tmp_path / "after.png", photo)
+    again = tmp_path / "again"
+    assert main(["replan", "--plan", str(first / "plan.json"), "--after", str(tmp_path / "after.png"),
+                 "--out", str(again), "--json"]) == 0
+    second = read_plan(again / "plan.json")
+    x = np.asarray(record["cloud"]["points"])[:, 0]
+    counts = second["replanned_from"]["photo_points"]
+    assert counts["outside_photo"] == 0 and counts["clean"] + counts["marked"] == len(x)
+    assert counts["marked"] == pytest.approx((x > 0).sum(), rel=0.03)  # the half with the marker, as the photo shows it
+    positions = np.asarray([w["position"] for w in second["waypoints"]])
+    assert len(positions) and np.all(positions[:, 0] > -0.03)  # pressed where the marker is (and the sponge's reach)
+    assert len(second["waypoints"]) < len(record["waypoints"])
+    for args, needle in ((["--after", str(tmp_path / "after.png"), "--clean", "x.npy"], "exactly one"),
+                         (["--clean", str(tmp_path / "x.npy"), "--photo-intrinsics", "1,1,1,1"], "for an --after"),
+                         (["--after", str(tmp_path / "nothing.png")], "does not exist"),
+                         (["--after", str(tmp_path / "after.png"), "--photo-intrinsics", "30,30,-5000,-5000"],
+                          "no point of the plan's cloud")):
+        assert main(["replan", "--plan", str(first / "plan.json"), *args, "--out", str(tmp_path / "o")]) == 2
+        err = capsys.readouterr().err
+        assert needle in err and len(err.strip().splitlines()) == 1, (args, err)
+    assert not (tmp_path / "o").exists()
+    simulated = tmp_path / "sim"
+    assert main(["plan", "--dish", "bowl", "--points", "512", "--centres", "16", "--target", "0.5",
+                 "--out", str(simulated)]) == 0
+    assert main(["replan", "--plan", str(simulated / "plan.json"), "--after", str(tmp_path / "after.png"),
+                 "--out", str(tmp_path / "o")]) == 2
+    assert "made from a scan" in capsys.readouterr().err

@@ -457,12 +457,26 @@ def cmd_replan(args) -> int:
     from sponge.sim.press import PressSpec
     from sponge.sim.sponge_body import SpongeSpec
 
+    if (args.clean is None) == (args.after is None):
+        raise SpongeError("give exactly one of --clean FILE (the points seen clean) and --after PHOTO")
+    if args.after is None and args.photo_intrinsics:
+        raise SpongeError("--photo-intrinsics is for an --after photo")
     record = read_plan(args.plan)
     out = _out_folder(args.out, "--out", "plan.json, plan.png and plan.html")
     if out.resolve() == Path(args.plan).resolve().parent:
         raise SpongeError("--out is the folder of the plan being replanned; give another so that it is kept")
     cloud = cloud_from_record(record)
-    clean = _clean_points(args.clean, len(cloud))
+    photo = None
+    if args.after is not None:
+        from sponge.check.image_coverage import MarkerColour, clean_from_photo
+        from sponge.perception.depth_image import parse_intrinsics
+
+        hue = _floats(args.hue, 2, "--hue")
+        colour = MarkerColour(hue_deg=(hue[0], hue[1]), min_saturation=args.min_saturation, min_value=args.min_value)
+        intrinsics = parse_intrinsics(args.photo_intrinsics) if args.photo_intrinsics else None
+        clean, photo = clean_from_photo(record, args.after, colour, intrinsics)
+    else:
+        clean = _clean_points(args.clean, len(cloud))
     sponge, press = SpongeSpec.from_dict(record["sponge"]), PressSpec(**record["press"])
     model = resolve_model(record["model"]["path"], sponge)
     waypoints = record["waypoints"]
@@ -472,6 +486,8 @@ def cmd_replan(args) -> int:
     again = plan_record(plan, cloud, dish=record["dish"], model=record["model"], sponge=record["sponge"],
                         press=record["press"], start=start, command=["sponge", *sys.argv[1:]])
     again["replanned_from"] = {"plan": str(args.plan), "clean_points": int(clean.sum())}
+    if photo is not None:
+        again["replanned_from"].update(photo=str(Path(args.after).resolve()), photo_points=photo)
     return _write_plan(out, again, plan, cloud, model.name, sponge.size, start, args.json, clean)
 
 
@@ -743,8 +759,15 @@ def build_parser() -> argparse.ArgumentParser:
 
     rp = sub.add_parser("replan", help="plan again for what is still dirty after a plan was wiped")
     rp.add_argument("--plan", required=True, help="plan.json of the pass that was wiped")
-    rp.add_argument("--clean", required=True, help="the plan's cloud points seen clean: a .npy bool mask or "
+    rp.add_argument("--clean", help="the plan's cloud points seen clean: a .npy bool mask or "
                     "index array, or a .txt/.csv of cloud indices")
+    rp.add_argument("--after", help="instead of --clean: a photo after wiping, by the scan's sensor from where it "
+                    "scanned (colour registered to depth); points where it shows the marker are dirty")
+    rp.add_argument("--photo-intrinsics", help="fx,fy,cx,cy of the --after photo or a JSON file (default: the depth "
+                    "image's the plan was made from)")
+    rp.add_argument("--hue", default="190,260", help="marker hue range in degrees for --after (default 190,260: blue)")
+    rp.add_argument("--min-saturation", type=float, default=0.35, help="default 0.35")
+    rp.add_argument("--min-value", type=float, default=0.15, help="default 0.15")
     rp.add_argument("--out", required=True, help="folder for the new plan.json, plan.png and plan.html")
     rp.add_argument("--json", action="store_true", help="print a one-object JSON summary")
     rp.set_defaults(func=cmd_replan)

@@ -76,3 +76,42 @@ def image_coverage(before: str | Path, after: str | Path, mask: str | Path | Non
                          "the colour thresholds (--hue, --min-saturation, --min-value)")
     return {"coverage_percent": round((1 - n_after / n_before) * 100, 4), "n_before": n_before, "n_after": n_after,
             "object_pixels": int(inside.sum())}
+
+
+def clean_from_photo(record: dict, photo: str | Path, colour: MarkerColour = MarkerColour(),
+                     intrinsics=None) -> tuple[np.ndarray, dict]:
+    """Which of a scan plan's cloud points an after photo shows clean: (N,) bool, and counts.
+
+    The photo is taken by the scan's sensor from where it scanned (a colour image registered to the
+    depth image). Each cloud point goes back into the sensor's frame (the plan's ``scan_to_dish``
+    undone) and onto the photo through the pinhole ``intrinsics`` (default: those of the depth image
+    the plan was made from); a point whose pixel shows the marker colour is dirty, and so is one
+    outside the photo (nothing says it is clean).
+    """
+    from sponge.perception.depth_image import project
+
+    source = record.get("dish", {}).get("source", {})
+    if "scan_to_dish" not in source:
+        raise InputError("a photo can say what is clean only on a plan made from a scan (sponge plan --cloud): this "
+                         "plan's cloud was not seen by a real sensor")
+    if intrinsics is None:
+        if "depth_image" not in source:
+            raise InputError("the plan was made from a point file, which records no camera intrinsics: give the "
+                             "photo's with --photo-intrinsics fx,fy,cx,cy")
+        intrinsics = source["depth_image"]["intrinsics"]
+    rgb = read_image(photo)
+    points = np.asarray(record["cloud"]["points"], dtype=float)
+    to_scan = np.linalg.inv(np.asarray(source["scan_to_dish"], dtype=float))
+    in_sensor = points @ to_scan[:3, :3].T + to_scan[:3, 3]
+    u, v = project(in_sensor, intrinsics)
+    height, width = rgb.shape[:2]
+    seen = (in_sensor[:, 2] > 0) & (u >= 0) & (u < width) & (v >= 0) & (v < height)
+    marker = marker_pixels(rgb, colour)
+    clean = np.zeros(len(points), dtype=bool)
+    clean[seen] = ~marker[v[seen], u[seen]]
+    counts = {"points": len(points), "clean": int(clean.sum()), "marked": int((seen & ~clean).sum()),
+              "outside_photo": int((~seen).sum())}
+    if counts["outside_photo"] == len(points):
+        raise InputError(f"no point of the plan's cloud falls inside the {width}x{height} photo: is it the scan's "
+                         "sensor's, at the depth image's resolution and intrinsics?")
+    return clean, counts

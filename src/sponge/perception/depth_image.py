@@ -84,3 +84,10 @@ def read_depth_image(path, intrinsics, depth_scale: float = DEPTH_SCALE) -> np.n
         raise InputError(f"the depth image {str(path)!r} has no valid pixel (every depth is 0)")
     z = depth[v, u] / depth_scale
     return np.stack([(u - cx) * z / fx, (v - cy) * z / fy, z], axis=1)
+
+
+def project(points: np.ndarray, intrinsics) -> tuple[np.ndarray, np.ndarray]:
+    """(N,) int pixel columns and rows of sensor-frame points (the inverse of ``read_depth_image``)."""
+    fx, fy, cx, cy = intrinsics
+    z = np.where(points[:, 2] > 0, points[:, 2], np.inf)
+    return (np.rint(points[:, 0] / z * fx + cx).astype(int), np.rint(points[:, 1] / z * fy + cy).astype(int))
