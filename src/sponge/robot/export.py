@@ -1,8 +1,8 @@
 """A plan in the robot's base frame: approach, press and retreat poses and the joint angles for each.
 
-Tool convention on the robot: the arm's tool frame (``robot.arm``) has z pointing out of the tool toward
-the dish (the approach direction, -normal), x along the sponge's long side; so the TCP rotation is the plan's
-tool rotation turned half a turn about its x axis.
+Tool convention on the robot: the arm's tool frame (``robot.arm``) has z pointing out of the tool
+toward the dish (the approach direction, -normal), x along the sponge's long side; so the TCP
+rotation is the plan's tool rotation turned half a turn about its x axis.
 """
 
 from __future__ import annotations
@@ -85,7 +85,7 @@ def export_plan(record: dict, object_pose: np.ndarray, arm: Arm | None = None) -
 
     The sponge is symmetric under a half turn, so each waypoint is solved at its yaw and half turned
     (the same press); the one whose joints move least from the previous waypoint's is kept (the
-    other where only one is reachable). Each phase starts from the previous phase's solution.
+    other where only one is reachable). A waypoint's phases are one chain (``_chain``).
     """
     arm = arm or Arm("panda")
     approach, retreat = record.get("approach_offset_m", 0.05), record.get("retreat_offset_m", 0.05)
