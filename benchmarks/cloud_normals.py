@@ -2,12 +2,12 @@
 
 Usage: python benchmarks/cloud_normals.py [--dishes bowl,plate,PATH] [--up-axis y] [--points 4096,2048]
        [--scan-noise 0,1] [--scan-seeds 1] [--scan-dishes bowl,PATH] [--smoothing 30,0] [--rules file,30]
-       [--onto-dish nearest|ray] [--retries 0..3] [--passes 1..5]
+       [--onto-dish nearest|ray] [--retries 0..3] [--passes 1..5] [--confidence 0.9]
 
 A dish's cloud saved without normals (the camera's points thinned to each of ``--points``, or every
 point it saw with 0) is read back as ``sponge plan --cloud FILE --segmented`` reads it (smoothed
 onto quadrics of each of ``--smoothing`` neighbours where it is dense enough), planned with the
-bundled model (ILP, ``--confidence 0.9``, every reachable point) and executed on the dish
+bundled model (ILP, ``--confidence``, 0.9 by default, every reachable point) and executed on the dish
 (``--retries``, 2 by default; with ``--passes`` more than 1, closed loop as ``sponge execute
 --passes``: planned again for what the physics says was missed); the camera's own cloud, normals
 included, is the reference. ``--scan-noise`` adds ``--scan-dishes`` (the built-in bowl by default)
@@ -76,12 +76,12 @@ def along_the_rays(dish, points: np.ndarray, eye: np.ndarray) -> np.ndarray:
 
 
 def planned_and_executed(dish, view: View, model, onto_dish: str | None = None, retries: int = 2,
-                         passes: int = 1) -> str:
+                         passes: int = 1, confidence: float = 0.9) -> str:
     """Plan ``view`` and execute it on ``dish`` in up to ``passes`` passes; ``onto_dish`` ("nearest"
     or "ray") first moves the plan's points back onto the dish, None presses them where they are
     (later passes are planned on the cloud as seen)."""
     seen = at_density(view.cloud, 2048, model.spacing_range)
-    settings = PlanSettings(planner="ilp", confidence=0.9, target=None)
+    settings = PlanSettings(planner="ilp", confidence=confidence, target=None)
     plan = plan_coverage(seen, model, settings, sponge=model.sponge)
     cloud = seen
     if onto_dish == "ray":
@@ -114,6 +114,7 @@ def main() -> None:
                         help="the execution's retries of failed presses (sponge execute --retries)")
     parser.add_argument("--passes", type=int, default=1, choices=range(1, 6), metavar="1..5",
                         help="closed loop: plan again for what a pass missed, up to this many passes in all")
+    parser.add_argument("--confidence", type=float, default=0.9, help="the plans' --confidence")
     args = parser.parse_args()
     torch.set_num_threads(1)
     model = load_model("default")
@@ -122,7 +123,8 @@ def main() -> None:
     for name in [d for d in args.dishes.split(",") if d]:
         dish = resolve_dish(name, "z" if "." not in name else args.up_axis)
         view = look(dish)
-        result = planned_and_executed(dish, view, model, retries=args.retries, passes=args.passes)
+        result = planned_and_executed(dish, view, model, retries=args.retries, passes=args.passes,
+                                      confidence=args.confidence)
         print(f"{dish.name}, the camera's cloud: {result}", flush=True)
         for count in [int(c) for c in args.points.split(",") if c]:
             points = view.points if count == 0 else view.cloud(count).points
@@ -134,7 +136,8 @@ def main() -> None:
                     cloud_io.estimate_normals = RULES["file"]
                     onto_dish = args.onto_dish if how.startswith("local") else None  # unsmoothed: on the dish
                     print(f"{dish.name}, {len(points)} points without normals, rule {rule}, smoothing {how}: "
-                          f"{planned_and_executed(dish, read, model, onto_dish, args.retries, args.passes)}", flush=True)
+                          f"{planned_and_executed(dish, read, model, onto_dish, args.retries, args.passes, args.confidence)}",
+                          flush=True)
     scanned = [standing_on_the_table(resolve_dish(name, "z" if "." not in name else args.up_axis))
                for name in args.scan_dishes.split(",") if name and args.scan_noise]
     for dish, noise in [(d, float(n)) for d in scanned for n in args.scan_noise.split(",") if n]:
@@ -154,7 +157,8 @@ def main() -> None:
                     print(f"{dish.name}, scanned with {noise:g} mm noise (seed {seed}, {len(v.points)} points, "
                           f"table spread {segmented.table_spread * 1000:.2f} mm), rule {rule}, "
                           f"smoothing {segmented.smoothing}: "
-                          f"{planned_and_executed(dish, world, model, args.onto_dish, args.retries, args.passes)}", flush=True)
+                          f"{planned_and_executed(dish, world, model, args.onto_dish, args.retries, args.passes, args.confidence)}",
+                          flush=True)
 
 
 if __name__ == "__main__":
