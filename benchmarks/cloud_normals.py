@@ -135,9 +135,10 @@ def main() -> None:
                     read = cloud_io.view_from_points(smoothed, camera_position=view.camera_position)
                     cloud_io.estimate_normals = RULES["file"]
                     onto_dish = args.onto_dish if how.startswith("local") else None  # unsmoothed: on the dish
+                    result = planned_and_executed(dish, read, model, onto_dish, args.retries, args.passes,
+                                                  args.confidence)
                     print(f"{dish.name}, {len(points)} points without normals, rule {rule}, smoothing {how}: "
-                          f"{planned_and_executed(dish, read, model, onto_dish, args.retries, args.passes, args.confidence)}",
-                          flush=True)
+                          f"{result}", flush=True)
     scanned = [standing_on_the_table(resolve_dish(name, "z" if "." not in name else args.up_axis))
                for name in args.scan_dishes.split(",") if name and args.scan_noise]
     for dish, noise in [(d, float(n)) for d in scanned for n in args.scan_noise.split(",") if n]:
@@ -154,11 +155,11 @@ def main() -> None:
                     v = segmented.view
                     world = View(v.points @ rotation.T + shift, v.normals @ rotation.T,
                                  rotation @ v.camera_position + shift)
+                    result = planned_and_executed(dish, world, model, args.onto_dish, args.retries, args.passes,
+                                                  args.confidence)
                     print(f"{dish.name}, scanned with {noise:g} mm noise (seed {seed}, {len(v.points)} points, "
                           f"table spread {segmented.table_spread * 1000:.2f} mm), rule {rule}, "
-                          f"smoothing {segmented.smoothing}: "
-                          f"{planned_and_executed(dish, world, model, args.onto_dish, args.retries, args.passes, args.confidence)}",
-                          flush=True)
+                          f"smoothing {segmented.smoothing}: {result}", flush=True)
 
 
 if __name__ == "__main__":

@@ -4,8 +4,8 @@ import trimesh
 
 from sponge.exceptions import InputError
 from sponge.geometry.convex import convex_parts
-from sponge.geometry.dishes import (FAMILIES, dish_from_source, make_dish, place_dish, sample_dish, sample_stretch,
-                                   stretch_dish)
+from sponge.geometry.dishes import (FAMILIES, SAMPLED_FAMILIES, dish_from_source, make_dish, place_dish, sample_dish,
+                                   sample_stretch, stretch_dish)
 
 
 @pytest.mark.parametrize("family", FAMILIES)
@@ -22,7 +22,7 @@ def test_family_is_a_closed_shell_with_real_thickness(family):
     assert np.sort(hits[:, 2])[::-1][:2] == pytest.approx([thickness, 0.0], abs=1e-6)
 
 
-@pytest.mark.parametrize("family", FAMILIES)
+@pytest.mark.parametrize("family", SAMPLED_FAMILIES)
 def test_sampler_is_seeded(family):
     a, b, c = sample_dish(family, 3), sample_dish(family, 3), sample_dish(family, 4)
     assert np.array_equal(a.mesh.vertices, b.mesh.vertices)
@@ -32,6 +32,17 @@ def test_sampler_is_seeded(family):
         dish = sample_dish(family, seed)
         assert dish.mesh.is_watertight and dish.mesh.volume > 0
         assert 0.1 < max(dish.mesh.extents[:2]) < 0.5
+
+
+def test_deep_bowls_are_bowls_beyond_the_bowl_family_s_ranges():
+    # The YCB bowl's kind: a floor over half the rim's radius, depth over half of it, a near-conical
+    # wall (the bowl family draws floors of 0.2-0.5 rims and wall exponents of 1.4-3).
+    for seed in range(5):
+        dish = sample_dish("deep_bowl", seed)
+        p = dish.source["params"]
+        assert dish.source["family"] == "bowl" and p["bottom_radius"] >= 0.5 * p["rim_radius"]
+        assert p["depth"] >= 0.55 * p["rim_radius"] and 1.0 <= p["wall_exponent"] <= 1.8
+        assert np.array_equal(dish_from_source(dish.source).mesh.vertices, dish.mesh.vertices)
 
 
 def test_rebuild_from_source():

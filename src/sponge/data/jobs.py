@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from sponge.exceptions import InputError
-from sponge.geometry.dishes import FAMILIES, Dish, sample_dish, sample_stretch, stretch_dish
+from sponge.geometry.dishes import SAMPLED_FAMILIES, Dish, sample_dish, sample_stretch, stretch_dish
 from sponge.geometry.mesh_io import is_mesh_path, load_dish
 
 TRAIN, HELDOUT = "train", "heldout"
@@ -67,14 +67,14 @@ def parse_dish_spec(spec: str, master_seed: int, role: str = TRAIN, up_axis: str
     prefix = "" if role == TRAIN else "heldout_"
     for item in [s.strip() for s in spec.split(",") if s.strip()]:
         name, _, count = item.rpartition(":") if ":" in item else (item, "", "")
-        if name in FAMILIES or is_mesh_path(name):
+        if name in SAMPLED_FAMILIES or is_mesh_path(name):
             try:
                 n = int(count) if count else 1
             except ValueError:
                 raise InputError(f"dish count in {item!r} must be an integer, e.g. bowl:4") from None
             if n < 1:
                 raise InputError(f"dish count in {item!r} must be at least 1")
-        if name in FAMILIES:
+        if name in SAMPLED_FAMILIES:
             for k in range(n):
                 entries.append(DishEntry(f"{prefix}{name}_{k:02d}", role, family=name,
                                          seed=_member_seed(master_seed, name, k, role)))
@@ -88,7 +88,7 @@ def parse_dish_spec(spec: str, master_seed: int, role: str = TRAIN, up_axis: str
                 entries.append(DishEntry(f"{key}_{k:02d}", role, path=path, up_axis=up_axis, stretch=stretch))
         else:
             raise InputError(
-                f"dish spec item {item!r} is neither a family ({', '.join(FAMILIES)}, e.g. bowl:4) nor a mesh file"
+                f"dish spec item {item!r} is neither a family ({', '.join(SAMPLED_FAMILIES)}, e.g. bowl:4) nor a mesh file"
             )
     keys = [e.key for e in entries]
     if len(set(keys)) != len(keys):

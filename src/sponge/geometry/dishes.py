@@ -25,6 +25,7 @@ import trimesh
 from sponge.exceptions import InputError
 
 FAMILIES = ("bowl", "plate", "pan", "square")
+SAMPLED_FAMILIES = FAMILIES + ("deep_bowl",)  # sample_dish's: deep bowls are bowls drawn from other ranges
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -340,10 +341,15 @@ def sample_dish(family: str, seed: int) -> Dish:
     """
     rng = np.random.default_rng(seed)
     u = rng.uniform
+    built = family
     if family == "bowl":
         rim = u(0.06, 0.10)
         params = dict(rim_radius=rim, depth=u(0.35, 0.7) * rim, bottom_radius=u(0.2, 0.5) * rim,
                       wall_exponent=u(1.4, 3.0), thickness=u(0.003, 0.006))
+    elif family == "deep_bowl":  # bowls: wide flat floors, steep near-conical walls, thin (cereal bowls, the YCB bowl)
+        built, rim = "bowl", u(0.065, 0.095)
+        params = dict(rim_radius=rim, depth=u(0.55, 0.75) * rim, bottom_radius=u(0.5, 0.65) * rim,
+                      wall_exponent=u(1.0, 1.8), thickness=u(0.002, 0.004))
     elif family == "plate":
         radius = u(0.10, 0.15)
         params = dict(radius=radius, rim_height=u(0.012, 0.03), rim_width=u(0.15, 0.25) * radius,
@@ -358,9 +364,9 @@ def sample_dish(family: str, seed: int) -> Dish:
         params = dict(half_x=hx, half_y=hy, depth=u(0.03, 0.06), corner_radius=u(0.15, 0.5) * hy,
                       wall_angle_deg=u(5.0, 25.0), fillet=u(0.008, 0.018), thickness=u(0.004, 0.007))
     else:
-        raise InputError(f"unknown dish family {family!r}; choose one of {', '.join(FAMILIES)}")
+        raise InputError(f"unknown dish family {family!r}; choose one of {', '.join(SAMPLED_FAMILIES)}")
     params = {k: float(v) for k, v in params.items()}
-    dish = make_dish(family, **params)
+    dish = make_dish(built, **params)
     source = dict(dish.source, seed=int(seed))
     return dataclasses.replace(dish, source=source)
 
