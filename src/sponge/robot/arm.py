@@ -39,7 +39,8 @@ class ArmSpec:
     reach: tuple = (0.3, 0.8)
 
 
-# Franka's "ready" pose; UR's usual home with the tool pointing down; the xArm's zero pose is upright.
+# Start poses with the tool pointing down: Franka's "ready" pose, UR's usual home, the xArm 7 bent
+# at its joints 4 and 6.
 ARMS = {
     "panda": ArmSpec("panda", "panda_description/urdf/panda.urdf", "panda_hand_tcp",
                      (0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785), (0.3, 0.8)),
