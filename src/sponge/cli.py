@@ -846,7 +846,7 @@ def build_parser() -> argparse.ArgumentParser:
     ex.add_argument("--object-pose", required=True,
                     help="the plan's frame in the robot's base frame: x,y,z,qx,qy,qz,qw, or a file with a 4x4 matrix")
     ex.add_argument("--tool-offset", type=float,
-                    help="hand TCP to the sponge's pressing face along the TCP z (m, default: the plan's sponge "
+                    help="the tool frame to the sponge's pressing face along its z (m, default: the plan's sponge "
                          "thickness, 0.018 for the default sponge)")
     ex.add_argument("--out", required=True, help="folder for trajectory.json and joints.csv")
     ex.add_argument("--json", action="store_true")
