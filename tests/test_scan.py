@@ -199,6 +199,8 @@ def test_bad_depth_images_and_intrinsics_are_refused(capsys, tmp_path):
                          (["--cloud", str(tmp_path / "scan.npy"), "--depth-scale", "1000"], "is for a depth image"),
                          (["--cloud", str(tmp_path / "small.png"), "--intrinsics", "30,30,16,12", "--segmented"],
                           "leave out --segmented"),
+                         (["--cloud", str(tmp_path / "small.png"), "--intrinsics", "30,30,16,12", "--camera-pos",
+                           "0,0,1"], "leave out --camera-pos"),
                          (["--dish", "bowl", "--intrinsics", "30,30,16,12"], "describe a --cloud file")):
         assert main(["plan", *args, "--out", str(out)]) == 2, args
         err = capsys.readouterr().err
@@ -246,6 +248,12 @@ def test_an_after_photo_by_the_scans_sensor_says_what_to_wipe_again(tmp_path, ca
         err = capsys.readouterr().err
         assert needle in err and len(err.strip().splitlines()) == 1, (args, err)
     assert not (tmp_path / "o").exists()
+    from sponge.check.image_coverage import clean_from_photo
+    from sponge.exceptions import InputError
+
+    moved = {**record, "dish": {**record["dish"], "source": {**record["dish"]["source"], "camera_position": [0, 0, 1]}}}
+    with pytest.raises(InputError, match="--camera-pos"):  # its points are not in the sensor's frame
+        clean_from_photo(moved, tmp_path / "after.png")
     simulated = tmp_path / "sim"
     assert main(["plan", "--dish", "bowl", "--points", "512", "--centres", "16", "--target", "0.5",
                  "--out", str(simulated)]) == 0

@@ -341,6 +341,9 @@ def cmd_plan(args) -> int:
 
         crop = _floats(args.crop, 6, "--crop") if args.crop else None
         intrinsics = parse_intrinsics(args.intrinsics) if args.intrinsics else None
+        if camera is not None and is_depth_image(args.cloud):
+            raise SpongeError("a depth image's points are in its sensor's frame, the camera at 0,0,0: leave out "
+                              "--camera-pos")
         if args.depth_scale is not None and not is_depth_image(args.cloud):
             raise SpongeError(f"--depth-scale is for a depth image (.png); {args.cloud!r} already holds points in metres")
         view, source = read_scan_view(args.cloud, camera or (0.0, 0.0, 0.0), crop, intrinsics,

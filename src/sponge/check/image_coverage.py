@@ -94,6 +94,9 @@ def clean_from_photo(record: dict, photo: str | Path, colour: MarkerColour = Mar
     if "scan_to_dish" not in source:
         raise InputError("a photo can say what is clean only on a plan made from a scan (sponge plan --cloud): this "
                          "plan's cloud was not seen by a real sensor")
+    if any(source.get("camera_position", [0.0, 0.0, 0.0])):
+        raise InputError("the plan's scan was not in its sensor's frame (it was planned with --camera-pos), so its "
+                         "points cannot be put onto the sensor's photo; scan in the sensor's frame")
     if intrinsics is None:
         if "depth_image" not in source:
             raise InputError("the plan was made from a point file, which records no camera intrinsics: give the "
