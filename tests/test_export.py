@@ -7,8 +7,8 @@ from scipy.spatial.transform import Rotation
 
 from sponge.cli import main
 from sponge.exceptions import InputError
-from sponge.robot.export import export_plan, joint_steps, parse_pose, tcp_pose
 from sponge.robot.arm import ARMS, Arm, arm_spec, robots_folder
+from sponge.robot.export import export_plan, joint_steps, parse_pose, tcp_pose
 
 
 @pytest.fixture(scope="module")
@@ -91,7 +91,7 @@ def test_the_arm_moves_along_each_approach_and_retreat_without_jumping_to_anothe
         assert trajectory["summary"]["reachable"] >= len(record["waypoints"]) - 2
         assert within < 1.0, (distance, within)
         assert trajectory["summary"]["max_joint_step_between_rad"] == pytest.approx(between, abs=1e-4)
-        for w in trajectory["waypoints"]:  # the half turn that moves the arm least from the waypoint before
+        for w in trajectory["waypoints"]:  # the press as planned, or the same press half turned
             assert not w["reachable"] or np.isclose(w["yaw_deg"] % 360,
                                                    (record["waypoints"][w["order"]]["yaw_deg"] + 180 * w["yaw_flipped"]) % 360)
 
