@@ -185,6 +185,7 @@ def test_bad_depth_images_and_intrinsics_are_refused(capsys, tmp_path):
     _write_png(tmp_path / "small.png", depth)
     np.save(tmp_path / "scan.npy", np.random.default_rng(0).uniform(0, 1, (100, 3)))
     (tmp_path / "none.json").write_text('{"width": 32}')
+    (tmp_path / "short.json").write_text('{"intrinsic_matrix": [30, 0, 0, 0, 30]}')
     out = tmp_path / "o"
     for args, needle in ((["--cloud", str(tmp_path / "small.png")], "needs --intrinsics"),
                          (["--cloud", str(tmp_path / "gray.png"), "--intrinsics", "30,30,16,12"], "not a 16-bit"),
@@ -193,6 +194,8 @@ def test_bad_depth_images_and_intrinsics_are_refused(capsys, tmp_path):
                          (["--cloud", str(tmp_path / "small.png"), "--intrinsics", "0,30,16,12"], "positive finite"),
                          (["--cloud", str(tmp_path / "small.png"), "--intrinsics", str(tmp_path / "none.json")],
                           "no camera intrinsics"),
+                         (["--cloud", str(tmp_path / "small.png"), "--intrinsics", str(tmp_path / "short.json")],
+                          "could not read --intrinsics"),
                          (["--cloud", str(tmp_path / "small.png"), "--intrinsics", "30,30,16,12", "--depth-scale", "-1"],
                           "--depth-scale must be"),
                          (["--cloud", str(tmp_path / "scan.npy"), "--intrinsics", "30,30,16,12"], "is for a depth image"),

@@ -476,7 +476,7 @@ def cmd_replan(args) -> int:
 
         hue = _floats(args.hue, 2, "--hue")
         colour = MarkerColour(hue_deg=(hue[0], hue[1]), min_saturation=args.min_saturation, min_value=args.min_value)
-        intrinsics = parse_intrinsics(args.photo_intrinsics) if args.photo_intrinsics else None
+        intrinsics = parse_intrinsics(args.photo_intrinsics, "--photo-intrinsics") if args.photo_intrinsics else None
         clean, photo = clean_from_photo(record, args.after, colour, intrinsics)
     else:
         clean = _clean_points(args.clean, len(cloud))

@@ -346,7 +346,7 @@ def sample_dish(family: str, seed: int) -> Dish:
         rim = u(0.06, 0.10)
         params = dict(rim_radius=rim, depth=u(0.35, 0.7) * rim, bottom_radius=u(0.2, 0.5) * rim,
                       wall_exponent=u(1.4, 3.0), thickness=u(0.003, 0.006))
-    elif family == "deep_bowl":  # bowls: wide flat floors, steep near-conical walls, thin (cereal bowls, the YCB bowl)
+    elif family == "deep_bowl":  # wide flat floors, steep near-conical thin walls: cereal bowls, the YCB bowl
         built, rim = "bowl", u(0.065, 0.095)
         params = dict(rim_radius=rim, depth=u(0.55, 0.75) * rim, bottom_radius=u(0.5, 0.65) * rim,
                       wall_exponent=u(1.0, 1.8), thickness=u(0.002, 0.004))

@@ -26,15 +26,16 @@ def is_depth_image(path) -> bool:
     return Path(path).suffix.lower() in DEPTH_SUFFIXES
 
 
-def parse_intrinsics(text: str) -> tuple[float, float, float, float]:
+def parse_intrinsics(text: str, what: str = "--intrinsics") -> tuple[float, float, float, float]:
     """(fx, fy, cx, cy) in pixels from "fx,fy,cx,cy" or a JSON file (see the module's docstring)."""
     path = Path(text)
     if path.is_file():
         try:
             loaded = json.loads(path.read_text())
-        except (ValueError, OSError) as exc:
-            raise InputError(f"could not read intrinsics from {text!r}: {exc}".splitlines()[0]) from None
-        values = _intrinsics_of(loaded) if isinstance(loaded, dict) else None
+            values = _intrinsics_of(loaded) if isinstance(loaded, dict) else None
+            values = None if values is None else [float(v) for v in values]
+        except (ValueError, TypeError, OSError) as exc:
+            raise InputError(f"could not read {what} from {text!r}: {exc}".splitlines()[0]) from None
         if values is None:
             raise InputError(f"{text!r} holds no camera intrinsics: give an Open3D intrinsic_matrix or fx, fy, cx, cy")
     else:
@@ -43,10 +44,10 @@ def parse_intrinsics(text: str) -> tuple[float, float, float, float]:
         except ValueError:
             values = []
         if len(values) != 4:
-            raise InputError(f"--intrinsics must be fx,fy,cx,cy (pixels) or a JSON file, got {text!r}")
-    fx, fy, cx, cy = (float(v) for v in values)
+            raise InputError(f"{what} must be fx,fy,cx,cy (pixels) or a JSON file, got {text!r}")
+    fx, fy, cx, cy = values
     if not all(math.isfinite(v) for v in (fx, fy, cx, cy)) or fx <= 0 or fy <= 0:
-        raise InputError(f"--intrinsics needs positive finite focal lengths and a finite centre, got "
+        raise InputError(f"{what} needs positive finite focal lengths and a finite centre, got "
                          f"fx={fx:g}, fy={fy:g}, cx={cx:g}, cy={cy:g}")
     return fx, fy, cx, cy
 
