@@ -471,13 +471,11 @@ def cmd_replan(args) -> int:
     cloud = cloud_from_record(record)
     photo = None
     if args.after is not None:
-        from sponge.check.image_coverage import MarkerColour, clean_from_photo
+        from sponge.check.image_coverage import clean_from_photo
         from sponge.perception.depth_image import parse_intrinsics
 
-        hue = _floats(args.hue, 2, "--hue")
-        colour = MarkerColour(hue_deg=(hue[0], hue[1]), min_saturation=args.min_saturation, min_value=args.min_value)
         intrinsics = parse_intrinsics(args.photo_intrinsics, "--photo-intrinsics") if args.photo_intrinsics else None
-        clean, photo = clean_from_photo(record, args.after, colour, intrinsics)
+        clean, photo = clean_from_photo(record, args.after, _marker_colour(args), intrinsics)
     else:
         clean = _clean_points(args.clean, len(cloud))
     sponge, press = SpongeSpec.from_dict(record["sponge"]), PressSpec(**record["press"])
@@ -597,12 +595,24 @@ def cmd_benchmark(args) -> int:
     return 0
 
 
-def cmd_image_coverage(args) -> int:
-    from sponge.check.image_coverage import MarkerColour, image_coverage
+def _marker_colour(args):
+    """The marker's HSV box from ``--hue``, ``--min-saturation`` and ``--min-value`` (``_marker_arguments``)."""
+    from sponge.check.image_coverage import MarkerColour
 
     hue = _floats(args.hue, 2, "--hue")
-    colour = MarkerColour(hue_deg=(hue[0], hue[1]), min_saturation=args.min_saturation, min_value=args.min_value)
-    result = image_coverage(args.before, args.after, args.mask, colour)
+    return MarkerColour(hue_deg=(hue[0], hue[1]), min_saturation=args.min_saturation, min_value=args.min_value)
+
+
+def _marker_arguments(parser, what: str = "") -> None:
+    parser.add_argument("--hue", default="190,260", help=f"marker hue range in degrees{what} (default 190,260: blue)")
+    parser.add_argument("--min-saturation", type=float, default=0.35, help="default 0.35")
+    parser.add_argument("--min-value", type=float, default=0.15, help="default 0.15")
+
+
+def cmd_image_coverage(args) -> int:
+    from sponge.check.image_coverage import image_coverage
+
+    result = image_coverage(args.before, args.after, args.mask, _marker_colour(args))
     if args.json:
         print(json.dumps(result))
     else:
@@ -768,9 +778,7 @@ def build_parser() -> argparse.ArgumentParser:
                     "scanned (colour registered to depth); points where it shows the marker are dirty")
     rp.add_argument("--photo-intrinsics", help="fx,fy,cx,cy of the --after photo or a JSON file (default: the depth "
                     "image's the plan was made from)")
-    rp.add_argument("--hue", default="190,260", help="marker hue range in degrees for --after (default 190,260: blue)")
-    rp.add_argument("--min-saturation", type=float, default=0.35, help="default 0.35")
-    rp.add_argument("--min-value", type=float, default=0.15, help="default 0.15")
+    _marker_arguments(rp, " for --after")
     rp.add_argument("--out", required=True, help="folder for the new plan.json, plan.png and plan.html")
     rp.add_argument("--json", action="store_true", help="print a one-object JSON summary")
     rp.set_defaults(func=cmd_replan)
@@ -832,9 +840,7 @@ def build_parser() -> argparse.ArgumentParser:
     ic.add_argument("before", help="photo of the object with the marker, before wiping")
     ic.add_argument("after", help="photo after wiping, same camera and framing")
     ic.add_argument("--mask", help="white-on-black image of the object: only its pixels count")
-    ic.add_argument("--hue", default="190,260", help="marker hue range in degrees (default 190,260: blue)")
-    ic.add_argument("--min-saturation", type=float, default=0.35, help="default 0.35")
-    ic.add_argument("--min-value", type=float, default=0.15, help="default 0.15")
+    _marker_arguments(ic)
     ic.add_argument("--json", action="store_true")
     ic.set_defaults(func=cmd_image_coverage)
 
