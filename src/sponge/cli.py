@@ -336,18 +336,12 @@ def cmd_plan(args) -> int:
         view, source = read_cloud_view(args.cloud, args.up_axis, camera)
         name = Path(args.cloud).stem
     elif args.cloud is not None:
-        from sponge.perception.depth_image import DEPTH_SCALE, is_depth_image, parse_intrinsics
+        from sponge.perception.depth_image import parse_intrinsics
         from sponge.perception.scan import read_scan_view
 
         crop = _floats(args.crop, 6, "--crop") if args.crop else None
         intrinsics = parse_intrinsics(args.intrinsics) if args.intrinsics else None
-        if camera is not None and is_depth_image(args.cloud):
-            raise SpongeError("a depth image's points are in its sensor's frame, the camera at 0,0,0: leave out "
-                              "--camera-pos")
-        if args.depth_scale is not None and not is_depth_image(args.cloud):
-            raise SpongeError(f"--depth-scale is for a depth image (.png); {args.cloud!r} already holds points in metres")
-        view, source = read_scan_view(args.cloud, camera or (0.0, 0.0, 0.0), crop, intrinsics,
-                                      DEPTH_SCALE if args.depth_scale is None else args.depth_scale)
+        view, source = read_scan_view(args.cloud, camera or (0.0, 0.0, 0.0), crop, intrinsics, args.depth_scale)
         name = Path(args.cloud).stem
     else:
         from sponge.geometry.mesh_io import resolve_dish

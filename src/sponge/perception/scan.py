@@ -205,7 +205,7 @@ def table_frame(normal: np.ndarray, offset: float, dish: np.ndarray) -> np.ndarr
 
 
 def load_scan(path, camera_position=(0.0, 0.0, 0.0), crop=None, n_points: int = 2048, intrinsics=None,
-              depth_scale: float = DEPTH_SCALE) -> tuple[PointCloud, dict]:
+              depth_scale: float | None = None) -> tuple[PointCloud, dict]:
     """The dish's cloud from a scene scan file (any format ``read_points`` takes, or a depth image with its
     ``intrinsics``), and its ``source``."""
     view, source = read_scan_view(path, camera_position, crop, intrinsics, depth_scale)
@@ -213,11 +213,12 @@ def load_scan(path, camera_position=(0.0, 0.0, 0.0), crop=None, n_points: int = 
 
 
 def read_scan_view(path, camera_position=(0.0, 0.0, 0.0), crop=None, intrinsics=None,
-                   depth_scale: float = DEPTH_SCALE) -> tuple[View, dict]:
+                   depth_scale: float | None = None) -> tuple[View, dict]:
     """``load_scan`` before the thinning: the dish cut out of the scan as a ``View``, and its ``source``.
 
-    ``intrinsics``: (fx, fy, cx, cy) of a depth image (``depth_image.py``), which it needs and nothing
-    else takes.
+    ``intrinsics`` and ``depth_scale`` (default ``DEPTH_SCALE``): of a depth image (``depth_image.py``),
+    which needs the first and nothing else takes either; its points are in the sensor's frame, so
+    its camera is at the origin.
     """
     import hashlib
     from pathlib import Path
@@ -228,9 +229,14 @@ def read_scan_view(path, camera_position=(0.0, 0.0, 0.0), crop=None, intrinsics=
         if intrinsics is None:
             raise InputError(f"the depth image {str(path)!r} needs --intrinsics fx,fy,cx,cy (or a JSON file) "
                              "to be turned into points")
+        if any(camera_position):
+            raise InputError("a depth image's points are in its sensor's frame, the camera at 0,0,0: leave out "
+                             "--camera-pos")
+        depth_scale = DEPTH_SCALE if depth_scale is None else depth_scale
         points = read_depth_image(path, intrinsics, depth_scale)
-    elif intrinsics is not None:
-        raise InputError(f"--intrinsics is for a depth image (.png); {str(path)!r} already holds points")
+    elif intrinsics is not None or depth_scale is not None:
+        given = "--intrinsics" if intrinsics is not None else "--depth-scale"
+        raise InputError(f"{given} is for a depth image (.png); {str(path)!r} already holds points in metres")
     else:
         points, _ = read_points(path)  # a scene's normals are re-estimated on the dish alone
     segmented = segment_scan(points, camera_position, ScanSpec(crop=None if crop is None else tuple(crop)))
