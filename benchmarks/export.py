@@ -26,7 +26,7 @@ import numpy as np
 from sponge.cli import main as sponge
 from sponge.plan.plan_file import read_plan
 from sponge.robot.arm import Arm
-from sponge.robot.export import export_plan, joint_steps
+from sponge.robot.export import export_plan
 
 SHARED = Path(os.environ.get("SPONGE_OBJECTS", Path(__file__).resolve().parents[2] / "shared" / "objects"))
 
@@ -63,13 +63,12 @@ def main():
             times = []
             for record in plans.values():
                 tic = time.perf_counter()
-                trajectory = export_plan(record, pose, arm)
-                summary = trajectory["summary"]
+                summary = export_plan(record, pose, arm)["summary"]
                 times.append(1000 * (time.perf_counter() - tic) / max(1, summary["waypoints"]))
                 reached += summary["reachable"]
                 flipped += summary["yaw_flipped"]
-                steps = joint_steps(trajectory)
-                between, within = max(between, steps[0]), max(within, steps[1])
+                between = max(between, summary["max_joint_step_between_rad"])
+                within = max(within, summary["max_joint_step_within_rad"])
             row = dict(arm=robot, distance_m=distance, reached=reached, waypoints=total, half_turned=flipped,
                        max_step_within_rad=round(within, 3), max_step_between_rad=round(between, 3),
                        ms_per_waypoint=round(statistics.median(times), 2))
