@@ -92,9 +92,14 @@ def test_inference_net_gives_the_trained_nets_maps(bowl_cloud):
     assert not any(isinstance(m, torch.nn.BatchNorm2d) for m in model.inference_net.modules())
     model.inference_net = model.net  # as trained: batch norms apart
     assert np.abs(fused - model.predict(bowl_cloud, indices, yaws)).max() < 1e-4
-    maps = torch.randn(3, 5, 9, 9)
-    assert torch.allclose(bilinear_upsample(maps, 17), F.interpolate(maps, size=(17, 17), mode="bilinear", align_corners=True),
-                          atol=1e-5)
+    maps = torch.randn(3, 5, 9, 9, requires_grad=True)
+    for size in (17, 12):  # the U-Net's doubling (copies and means), and any other size
+        upsampled = bilinear_upsample(maps, size)
+        expected = F.interpolate(maps, size=(size, size), mode="bilinear", align_corners=True)
+        assert torch.allclose(upsampled, expected, atol=1e-5)
+        weights = torch.randn(size, size)
+        gradient, = torch.autograd.grad((upsampled * weights).sum(), maps)  # it trains too
+        assert torch.allclose(gradient, torch.autograd.grad((expected * weights).sum(), maps)[0], atol=1e-5)
 
 
 def test_convolving_the_parts_is_convolving_their_concatenation():

@@ -167,11 +167,19 @@ def conv_of_concatenated(block: nn.Sequential, *parts: torch.Tensor) -> torch.Te
 
 
 def bilinear_upsample(x: torch.Tensor, size: int) -> torch.Tensor:
-    """Bilinear resize (align_corners=True) of a square map as two small matrix products.
+    """Bilinear resize (align_corners=True) of a square map: the same numbers as ``F.interpolate``.
 
-    The same numbers as ``F.interpolate``, but 2-3x faster on a CPU for these small maps, in bfloat16 too.
+    The U-Net doubles its maps from n to 2n - 1 cells, which puts a cell on every old one and one
+    halfway between neighbours: copies and means, 1.5-2.5x faster than two small matrix products
+    (themselves 2-3x faster than ``F.interpolate`` on a CPU, in bfloat16 too), which other sizes get.
     """
     n = x.shape[-1]
+    if size == 2 * n - 1:
+        out = x.new_empty(*x.shape[:-2], size, size)
+        out[..., ::2, ::2] = x
+        out[..., ::2, 1::2] = 0.5 * (x[..., :, :-1] + x[..., :, 1:])
+        out[..., 1::2, :] = 0.5 * (out[..., :-2:2, :] + out[..., 2::2, :])
+        return out
     where = torch.linspace(0, n - 1, size)
     low = where.floor().long().clamp(max=n - 2)
     weights = torch.zeros(size, n)
