@@ -8,7 +8,8 @@ from scipy.spatial.transform import Rotation
 from sponge.cli import main
 from sponge.exceptions import InputError
 from sponge.robot.arm import ARMS, Arm, arm_spec, robots_folder
-from sponge.robot.export import export_plan, joint_steps, parse_pose, tcp_pose
+from sponge.robot.collision import CollisionChecker, Obstacles, cloud_surface, plan_obstacles
+from sponge.robot.export import PHASES, export_plan, joint_steps, parse_pose, played, tcp_pose
 
 
 @pytest.fixture(scope="module")
@@ -74,7 +75,8 @@ def test_export_poses_are_reached_within_the_joint_limits(tmp_path, plate_plan, 
     assert summary["max_joint_step_within_rad"] < 1.0
     rows = list(csv.reader(open(out / "joints.csv")))
     assert rows[0][3:3 + arm.joints + 1] == [f"q{i + 1}" for i in range(arm.joints)] + ["x"]
-    assert rows[1][2] == "start" and len(rows) == 2 + 3 * summary["reachable"]
+    assert rows[1][2] == "start" and len(rows) == 2 + 3 * (summary["reachable"] - summary["colliding"])
+    assert summary["collision_checked"] and trajectory["collision_check"]["dish_from"] == "mesh"
 
 
 @pytest.mark.parametrize("robot", ["panda", "ur5"])
@@ -134,3 +136,112 @@ def test_export_refuses_unreachable_everything_and_bad_poses(capsys, tmp_path, p
                      *args]) == 2
         err = capsys.readouterr().err
         assert needle in err and len(err.strip().splitlines()) == 1 and not out.exists()
+
+
+def _collision_vertices(checker, q):
+    """World-frame vertices (mesh vertices, box corners) of the arm's moving collision shapes at ``q``."""
+    import pinocchio as pin
+
+    arm = checker.arm
+    pin.framesForwardKinematics(arm.model, arm.data, np.asarray(q, float))
+    data = pin.GeometryData(checker.geometry)
+    pin.updateGeometryPlacements(arm.model, arm.data, checker.geometry, data)
+    points = []
+    for k, shape in enumerate(checker.geometry.geometryObjects):
+        if shape.parentJoint == 0:
+            continue
+        if hasattr(shape.geometry, "halfSide"):
+            local = np.array(np.meshgrid(*[[-1, 1]] * 3)).reshape(3, -1).T * shape.geometry.halfSide
+        else:
+            local = np.asarray(shape.geometry.vertices())
+        pose = data.oMg[k]
+        points.append(local @ pose.rotation.T + pose.translation)
+    return np.vstack(points)
+
+
+def test_the_collision_check_measures_the_arm_against_the_table(panda):
+    # Over a wide flat slab (the "dish": two triangles at the table's height, 30 cm across) the arm's
+    # nearest point to the table is its lowest collision vertex: the check's distance must be that
+    # height, its placements right for every link of the reduced model.
+    side = 0.15
+    flat = Obstacles(np.array([[-side, -side, 0], [side, -side, 0], [side, side, 0], [-side, side, 0]], float),
+                     np.array([[0, 1, 2], [0, 2, 3]]), 0.0, (np.array([-side, -side]), np.array([side, side])), "mesh")
+    pose = np.eye(4)
+    pose[:3, 3] = [0.45, 0.0, 0.0]
+    checker = CollisionChecker(panda, flat, pose, clearance=0.01)
+    rng = np.random.default_rng(3)
+    heights = []
+    for depth in (0.12, 0.05, 0.02, 0.0, -0.01):  # the sponge's face above (or into) the slab, tool down
+        target = tcp_pose(pose, rng.uniform(-0.05, 0.05, 2).tolist() + [depth], [0, 0, 1], rng.uniform(0, np.pi), 0.0)
+        q = panda.inverse(target, panda.guesses())
+        lowest = _collision_vertices(checker, q)[:, 2].min()
+        nearest = checker.nearest(q)
+        heights.append(lowest)
+        assert nearest.distance == pytest.approx(lowest, abs=5e-4), (depth, nearest)
+        assert nearest.link in ("panda_hand", "panda_leftfinger", "panda_rightfinger")
+        assert checker.collides(q) == (lowest < 0.01)  # within the clearance counts, for the mesh and the box
+    assert heights[0] > 0.01 > heights[-1]  # both verdicts were tested
+
+
+@pytest.fixture(scope="module")
+def bowl_plan(tmp_path_factory):
+    out = tmp_path_factory.mktemp("export") / "bowl"
+    assert main(["plan", "--dish", "bowl", "--points", "1024", "--centres", "32", "--model", "rigid",
+                 "--planner", "greedy", "--target", "0.9", "--out", str(out)]) == 0
+    return json.loads((out / "plan.json").read_text())
+
+
+def test_waypoints_that_would_hit_the_dish_are_left_out_and_the_rest_keep_their_clearance(bowl_plan, panda, tmp_path):
+    # Holding the sponge in its fingers, the Panda's hand is 20 cm wide: in a 16 cm bowl it meets the
+    # rim on the walls. A 15 cm holder takes it clear.
+    pose = np.eye(4)
+    pose[:3, 3] = [0.45, 0.0, 0.0]
+    held = {}
+    for offset in (0.018, 0.15):
+        arm = panda if offset == 0.018 else Arm("panda", tool_offset=offset)
+        checker = CollisionChecker(arm, plan_obstacles(bowl_plan), pose)
+        trajectory = export_plan(bowl_plan, pose, arm, checker)
+        summary = trajectory["summary"]
+        held[offset] = summary["colliding"]
+        for w in trajectory["waypoints"]:
+            if not w["reachable"]:
+                continue
+            chain = [w["phases"][p]["joints"] for p in PHASES]
+            nearest = min(checker.nearest(q).distance for q in chain)
+            assert w["clearance_m"] == pytest.approx(nearest, abs=1e-4)
+            if played(w):
+                assert checker.along(chain) is None and nearest >= checker.clearance
+            else:
+                assert w["collision"]["link"] in summary["colliding_links"]
+        assert summary["colliding_orders"] == [w["order"] for w in trajectory["waypoints"] if w["reachable"] and not played(w)]
+        write = tmp_path / str(offset)
+        from sponge.robot.export import write_trajectory
+        write_trajectory(write, trajectory)
+        rows = list(csv.reader(open(write / "joints.csv")))
+        assert len(rows) == 2 + 3 * (summary["reachable"] - summary["colliding"])
+    assert held[0.018] >= 3 and held[0.15] < held[0.018]
+
+
+def test_a_scans_dish_is_its_cloud_as_the_camera_saw_it(bowl, bowl_cloud):
+    import trimesh
+
+    faces = cloud_surface(bowl_cloud.points, bowl_cloud.camera_position)
+    assert 1.7 * len(bowl_cloud) < len(faces) < 2.1 * len(bowl_cloud)  # ~2 triangles a point, no bridges dropped wrongly
+    centres = bowl_cloud.points[faces].mean(axis=1)
+    _, distance, _ = trimesh.proximity.closest_point(bowl.mesh, centres)
+    assert np.percentile(distance, 99) < 0.002  # the triangles lie on the bowl
+    record = {"dish": {"source": {"cloud_path": "scan.ply", "scan_to_dish": np.eye(4).tolist()}},
+              "cloud": {"points": bowl_cloud.points.tolist(), "camera_position": bowl_cloud.camera_position.tolist()}}
+    obstacles = plan_obstacles(record)
+    assert obstacles.dish_from == "cloud" and obstacles.table_height == 0.0 and len(obstacles.faces) == len(faces)
+
+
+def test_export_clearance_options(capsys, tmp_path, plate_plan):
+    out = tmp_path / "robot"
+    base = ["export", "--plan", str(plate_plan), "--object-pose", "0.5,0,0.02,0,0,0,1", "--out", str(out)]
+    assert main(base + ["--clearance", "-0.01"]) == 2
+    err = capsys.readouterr().err
+    assert "--clearance must be zero or more" in err and len(err.strip().splitlines()) == 1 and not out.exists()
+    assert main(base + ["--no-collision-check", "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert "colliding" not in summary and "collision_check" not in json.loads((out / "trajectory.json").read_text())

@@ -618,6 +618,7 @@ def cmd_image_coverage(args) -> int:
 def cmd_export(args) -> int:
     from sponge.plan.plan_file import read_plan
     from sponge.robot.arm import Arm, arm_spec
+    from sponge.robot.collision import CollisionChecker, plan_obstacles
     from sponge.robot.export import export_plan, parse_pose, write_trajectory
 
     start = None if args.start_joints is None else _floats(args.start_joints, None, "--start-joints")
@@ -627,7 +628,11 @@ def cmd_export(args) -> int:
     pose = parse_pose(args.object_pose)
     # The hand holds the sponge by its top: the pressing face is one sponge thickness beyond it.
     offset = record["sponge"]["size"][2] if args.tool_offset is None else args.tool_offset
-    trajectory = export_plan(record, pose, Arm(spec, tool_offset=_positive(offset, "--tool-offset", "m")))
+    arm = Arm(spec, tool_offset=_positive(offset, "--tool-offset", "m"))
+    if not _finite(args.clearance, "--clearance") >= 0:
+        raise SpongeError(f"--clearance must be zero or more (m), got {args.clearance}")
+    checker = None if args.no_collision_check else CollisionChecker(arm, plan_obstacles(record), pose, args.clearance)
+    trajectory = export_plan(record, pose, arm, checker)
     summary = trajectory["summary"]
     if summary["waypoints"] and not summary["reachable"]:
         near, far = spec.reach
@@ -636,6 +641,14 @@ def cmd_export(args) -> int:
         raise SpongeError(f"none of the {summary['waypoints']} waypoints is reachable by the {spec.name} with the "
                           f"object at --object-pose; place the object {where}")
     write_trajectory(args.out, trajectory)
+    if summary.get("collision_checked") is False:
+        print(f"warning: the {spec.name} URDF has no collision geometry: the export could not check the arm "
+              "against the dish and the table", file=sys.stderr)
+    if summary.get("colliding"):
+        print(f"warning: {summary['colliding']} of {summary['waypoints']} waypoints would bring the arm within "
+              f"{args.clearance * 1000:g} mm of the dish or the table ({', '.join(summary['colliding_links'])}) and "
+              f"are left out of joints.csv: hold the sponge further out (--tool-offset, e.g. 0.1 for a 10 cm "
+              f"holder) or move the object (--object-pose)", file=sys.stderr)
     if args.json:
         print(json.dumps(summary | {"out": args.out}))
         return 0
@@ -643,6 +656,10 @@ def cmd_export(args) -> int:
           f"sponge turned half a turn), unreachable: {summary['unreachable_orders'] or 'none'}; largest joint turn "
           f"{summary['max_joint_step_within_rad']:.2f} rad within a waypoint, "
           f"{summary['max_joint_step_between_rad']:.2f} rad between waypoints")
+    if summary.get("collision_checked"):
+        clearance = summary["min_clearance_m"]
+        print(f"{summary['reachable'] - summary['colliding']} of them clear of the dish and the table"
+              + ("" if clearance is None else f" (nearest {clearance * 1000:.1f} mm)"))
     print(f"wrote {args.out}/trajectory.json and {args.out}/joints.csv")
     return 0
 
@@ -851,6 +868,11 @@ def build_parser() -> argparse.ArgumentParser:
     ex.add_argument("--tool-offset", type=float,
                     help="the tool frame to the sponge's pressing face along its z (m, default: the plan's sponge "
                          "thickness, 0.018 for the default sponge)")
+    ex.add_argument("--clearance", type=float, default=0.005,
+                    help="how near the arm may come to the dish and the table (m, default 0.005); a waypoint that "
+                         "cannot keep it is left out of joints.csv")
+    ex.add_argument("--no-collision-check", action="store_true",
+                    help="do not check the arm against the dish and the table (for a motion planner of your own)")
     ex.add_argument("--out", required=True, help="folder for trajectory.json and joints.csv")
     ex.add_argument("--json", action="store_true")
     ex.set_defaults(func=cmd_export)

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import os
 from pathlib import Path
 
 import numpy as np
@@ -114,7 +115,8 @@ class Arm:
         if model.nq == 0:
             raise InputError(f"no joint of the URDF {path.name} moves the frame {spec.tip!r}")
         tip = model.frames[model.getFrameId(spec.tip)]
-        self.spec, self.tool_offset = spec, tool_offset
+        self.spec, self.tool_offset, self.urdf_path = spec, tool_offset, path
+        self._full, self._locked = full, locked
         face = pin.SE3(np.eye(3), np.array([0.0, 0.0, tool_offset]))
         self.frame = model.addFrame(pin.Frame("sponge_face", tip.parentJoint, tip.placement * face,
                                               pin.FrameType.OP_FRAME))
@@ -131,6 +133,22 @@ class Arm:
             if np.any(self.start < self.lower - 1e-9) or np.any(self.start > self.upper + 1e-9):
                 raise InputError(f"--start-joints lies outside the {spec.name}'s joint limits")
         self._pin = pin
+
+    def collision_geometry(self):
+        """The URDF's collision geometry on this arm's joints (a pinocchio ``GeometryModel``; empty where
+        the URDF has none). Meshes named ``package://NAME/...`` are looked up in example-robot-data's
+        folder, above the URDF and on ``ROS_PACKAGE_PATH``."""
+        pin = self._pin
+        folders = [str(robots_folder().parents[1]), *map(str, list(self.urdf_path.parents)[:4]),
+                   *filter(None, os.environ.get("ROS_PACKAGE_PATH", "").split(os.pathsep))]
+        try:
+            geometry = pin.buildGeomFromUrdf(self._full, str(self.urdf_path), pin.GeometryType.COLLISION,
+                                             package_dirs=folders)
+        except (RuntimeError, ValueError) as exc:
+            raise InputError(f"could not load the collision meshes of {self.urdf_path.name}: {exc}".splitlines()[0]) from None
+        if self._locked:
+            _, (geometry,) = pin.buildReducedModel(self._full, [geometry], self._locked, pin.neutral(self._full))
+        return geometry
 
     @property
     def name(self) -> str:

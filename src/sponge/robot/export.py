@@ -17,6 +17,7 @@ from scipy.spatial.transform import Rotation
 from sponge.exceptions import InputError
 from sponge.plan.plan_file import write_json
 from sponge.robot.arm import Arm
+from sponge.robot.collision import TABLE_MARGIN, CollisionChecker
 from sponge.sim.frames import tool_rotation
 
 PHASES = ("approach", "press", "retreat")
@@ -80,14 +81,19 @@ def _pose_record(pose: np.ndarray) -> dict:
             "quaternion": np.round(Rotation.from_matrix(pose[:3, :3]).as_quat(), 8).tolist()}
 
 
-def export_plan(record: dict, object_pose: np.ndarray, arm: Arm | None = None) -> dict:
+def export_plan(record: dict, object_pose: np.ndarray, arm: Arm | None = None,
+                checker: CollisionChecker | None = None) -> dict:
     """Base-frame poses and joint angles of every waypoint of a plan record.
 
     The sponge is symmetric under a half turn, so each waypoint is solved at its yaw and half turned
     (the same press); the one whose joints move least from the previous waypoint's is kept (the
-    other where only one is reachable). A waypoint's phases are one chain (``_chain``).
+    other where only one is reachable). A waypoint's phases are one chain (``_chain``). With a
+    ``checker`` a chain must also keep the arm clear of the dish and the table (the other half turn
+    or another IK branch is tried before a waypoint is given up as colliding), and a waypoint that
+    collides either way is left out of the joint sequence, as an unreachable one is.
     """
     arm = arm or Arm("panda")
+    asked, checker = checker is not None, checker if checker is not None and checker.links else None
     approach, retreat = record.get("approach_offset_m", 0.05), record.get("retreat_offset_m", 0.05)
     lifts = {"approach": approach, "press": 0.0, "retreat": retreat}
     previous = arm.start
@@ -98,15 +104,22 @@ def export_plan(record: dict, object_pose: np.ndarray, arm: Arm | None = None) -
         for flipped in (False, True):
             yaw = np.radians(w["yaw_deg"]) + (np.pi if flipped else 0.0)
             poses = [tcp_pose(object_pose, w["position"], w["normal"], yaw, lifts[phase]) for phase in PHASES]
-            chain = _chain(arm, poses, arm.guesses(previous, seed=w["order"]))
+            chain, contact = _chain(arm, poses, arm.guesses(previous, seed=w["order"]), checker)
             if chain is not None:
                 phases = {phase: {**_pose_record(pose), "joints": np.round(q, 6).tolist()}
                           for phase, pose, q in zip(PHASES, poses, chain)}
-                options.append((_joint_travel(previous, phases), flipped, yaw, phases))
+                options.append((contact is not None, _joint_travel(previous, phases), flipped, yaw, phases, contact))
         if options:
-            _, flipped, yaw, phases = min(options, key=lambda option: option[0])
+            collides, _, flipped, yaw, phases, contact = min(options, key=lambda option: option[:2])
             entry.update(reachable=True, yaw_flipped=flipped, yaw_deg=float(np.degrees(yaw)), phases=phases)
-            previous = np.asarray(phases["retreat"]["joints"])
+            if checker is not None:
+                nearest = min((checker.nearest(phases[p]["joints"]) for p in PHASES), key=lambda c: c.distance)
+                entry.update(collision_free=not collides, clearance_m=round(nearest.distance, 4))
+                if collides:
+                    entry["collision"] = {"link": contact.link, "obstacle": contact.obstacle,
+                                          "distance_m": round(contact.distance, 4)}
+            if not collides:
+                previous = np.asarray(phases["retreat"]["joints"])
         else:
             entry["phases"] = {p: _pose_record(tcp_pose(object_pose, w["position"], w["normal"],
                                                        np.radians(w["yaw_deg"]), lifts[p])) for p in PHASES}
@@ -116,29 +129,58 @@ def export_plan(record: dict, object_pose: np.ndarray, arm: Arm | None = None) -
                "unreachable": len(waypoints) - len(reachable),
                "yaw_flipped": sum(w["yaw_flipped"] for w in reachable),
                "unreachable_orders": [w["order"] for w in waypoints if not w["reachable"]]}
+    if asked:
+        summary["collision_checked"] = checker is not None  # False: the URDF has no collision geometry
+    if checker is not None:
+        clear = [w for w in reachable if w["collision_free"]]
+        colliding = [w for w in reachable if not w["collision_free"]]
+        links = sorted({w["collision"]["link"] for w in colliding})
+        summary.update(colliding=len(colliding),
+                       colliding_orders=[w["order"] for w in colliding], colliding_links=links,
+                       min_clearance_m=min((w["clearance_m"] for w in clear), default=None))
     trajectory = {"schema": "sponge.trajectory/1", "robot": arm.name, "tip_frame": arm.spec.tip,
                   "joint_names": arm.joint_names, "object_pose": np.round(object_pose, 9).tolist(),
                   "start_joints": arm.start.tolist(), "press_force_n": record["press"]["force"],
                   "tool_offset_m": arm.tool_offset, "summary": summary, "waypoints": waypoints}
+    if checker is not None:
+        o = checker.obstacles
+        trajectory["collision_check"] = {"clearance_m": checker.clearance, "dish_from": o.dish_from,
+                                         "table_height_m": round(o.table_height, 6), "table_margin_m": TABLE_MARGIN,
+                                         "links": checker.links}
     between, within = joint_steps(trajectory)
     summary.update(max_joint_step_between_rad=round(between, 4), max_joint_step_within_rad=round(within, 4))
     return trajectory
 
 
-def _chain(arm: Arm, poses, guesses):
+def _chain(arm: Arm, poses, guesses, checker: CollisionChecker | None = None):
     """Joint angles for the approach, press and retreat poses in turn, each phase solved from the one
     before it only, so that the arm moves along its straight approach and retreat without a jump to
     another branch of its inverse kinematics; the approach from each guess until a whole chain is
-    found (None if none is)."""
+    found, and with a ``checker`` one along which the arm stays clear.
+
+    Returns the chain (None if none is found) and, where every chain found collides, the first one's
+    ``Contact`` (None: clear, or not checked).
+    """
+    first = None, None
     for guess in guesses:
         chain = [arm.inverse(poses[0], [guess])]
         for pose in poses[1:]:
             if chain[-1] is None:
                 break
             chain.append(arm.inverse(pose, [chain[-1]]))
-        if len(chain) == len(poses) and chain[-1] is not None:
-            return chain
-    return None
+        if len(chain) < len(poses) or chain[-1] is None:
+            continue
+        contact = None if checker is None else checker.along(chain)
+        if contact is None:
+            return chain, None
+        if first[0] is None:
+            first = chain, contact
+    return first
+
+
+def played(waypoint: dict) -> bool:
+    """Whether a waypoint is in the joint sequence: reachable and, where checked, clear of collisions."""
+    return waypoint["reachable"] and waypoint.get("collision_free", True)
 
 
 def _joint_travel(previous, phases: dict) -> float:
@@ -152,7 +194,7 @@ def joint_steps(trajectory: dict) -> tuple[float, float]:
     from the start pose), and the largest within a waypoint's approach, press and retreat."""
     between, within, previous = 0.0, 0.0, np.asarray(trajectory["start_joints"])
     for w in trajectory["waypoints"]:
-        if not w["reachable"]:
+        if not played(w):
             continue
         path = np.array([w["phases"][p]["joints"] for p in PHASES])
         between = max(between, float(np.abs(path[0] - previous).max()))
@@ -162,7 +204,7 @@ def joint_steps(trajectory: dict) -> tuple[float, float]:
 
 
 def write_trajectory(out: str | Path, trajectory: dict) -> None:
-    """``trajectory.json`` and ``joints.csv`` (the reachable phases in order, from the ready pose)."""
+    """``trajectory.json`` and ``joints.csv`` (the phases of the waypoints ``played``, in order, from the start pose)."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     write_json(out / "trajectory.json", trajectory)
@@ -175,7 +217,7 @@ def write_trajectory(out: str | Path, trajectory: dict) -> None:
         writer.writerow([0, "", "start", *trajectory["start_joints"], *[""] * 7])
         step = 1
         for w in trajectory["waypoints"]:
-            if not w["reachable"]:
+            if not played(w):
                 continue
             for phase in PHASES:
                 p = w["phases"][phase]
