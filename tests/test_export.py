@@ -203,6 +203,7 @@ def test_waypoints_that_would_hit_the_dish_are_left_out_and_the_rest_keep_their_
         trajectory = export_plan(bowl_plan, pose, arm, checker)
         summary = trajectory["summary"]
         held[offset] = summary["colliding"]
+        previous = arm.start
         for w in trajectory["waypoints"]:
             if not w["reachable"]:
                 continue
@@ -211,6 +212,8 @@ def test_waypoints_that_would_hit_the_dish_are_left_out_and_the_rest_keep_their_
             assert w["clearance_m"] == pytest.approx(nearest, abs=1e-4)
             if played(w):
                 assert checker.along(chain) is None and nearest >= checker.clearance
+                assert (checker.along([previous, chain[0]]) is None) == ("move_collision" not in w)
+                previous = chain[-1]
             else:
                 assert w["collision"]["link"] in summary["colliding_links"]
         assert summary["colliding_orders"] == [w["order"] for w in trajectory["waypoints"] if w["reachable"] and not played(w)]

@@ -647,8 +647,12 @@ def cmd_export(args) -> int:
     if summary.get("colliding"):
         print(f"warning: {summary['colliding']} of {summary['waypoints']} waypoints would bring the arm within "
               f"{args.clearance * 1000:g} mm of the dish or the table ({', '.join(summary['colliding_links'])}) and "
-              f"are left out of joints.csv: hold the sponge further out (--tool-offset, e.g. 0.1 for a 10 cm "
-              f"holder) or move the object (--object-pose)", file=sys.stderr)
+              f"are left out of joints.csv: hold the sponge further out (--tool-offset, now {arm.tool_offset:g} m; "
+              f"0.1 is a 10 cm holder) or move the object (--object-pose)", file=sys.stderr)
+    if summary.get("colliding_moves"):
+        print(f"warning: the joint-space moves to waypoints {summary['colliding_moves']} from the one before them "
+              "pass within the clearance of the dish or the table: plan those moves with a motion planner",
+              file=sys.stderr)
     if args.json:
         print(json.dumps(summary | {"out": args.out}))
         return 0

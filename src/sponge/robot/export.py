@@ -90,7 +90,9 @@ def export_plan(record: dict, object_pose: np.ndarray, arm: Arm | None = None,
     other where only one is reachable). A waypoint's phases are one chain (``_chain``). With a
     ``checker`` a chain must also keep the arm clear of the dish and the table (the other half turn
     or another IK branch is tried before a waypoint is given up as colliding), and a waypoint that
-    collides either way is left out of the joint sequence, as an unreachable one is.
+    collides either way is left out of the joint sequence, as an unreachable one is; of two clear
+    half turns, one whose move from the previous waypoint (a joint-space straight line) is clear too
+    wins, and a move that is not is reported (``move_collision``): a motion planner must plan it.
     """
     arm = arm or Arm("panda")
     asked, checker = checker is not None, checker if checker is not None and checker.links else None
@@ -108,16 +110,20 @@ def export_plan(record: dict, object_pose: np.ndarray, arm: Arm | None = None,
             if chain is not None:
                 phases = {phase: {**_pose_record(pose), "joints": np.round(q, 6).tolist()}
                           for phase, pose, q in zip(PHASES, poses, chain)}
-                options.append((contact is not None, _joint_travel(previous, phases), flipped, yaw, phases, contact))
+                # The move there from the previous waypoint, in joint space as joints.csv plays it.
+                move = None if checker is None else checker.along([previous, chain[0]])
+                options.append((contact is not None, move is not None, _joint_travel(previous, phases), flipped,
+                                yaw, phases, contact, move))
         if options:
-            collides, _, flipped, yaw, phases, contact = min(options, key=lambda option: option[:2])
+            collides, _, _, flipped, yaw, phases, contact, move = min(options, key=lambda option: option[:3])
             entry.update(reachable=True, yaw_flipped=flipped, yaw_deg=float(np.degrees(yaw)), phases=phases)
             if checker is not None:
                 nearest = min((checker.nearest(phases[p]["joints"]) for p in PHASES), key=lambda c: c.distance)
                 entry.update(collision_free=not collides, clearance_m=round(nearest.distance, 4))
                 if collides:
-                    entry["collision"] = {"link": contact.link, "obstacle": contact.obstacle,
-                                          "distance_m": round(contact.distance, 4)}
+                    entry["collision"] = _contact_record(contact)
+                elif move is not None:
+                    entry["move_collision"] = _contact_record(move)
             if not collides:
                 previous = np.asarray(phases["retreat"]["joints"])
         else:
@@ -137,6 +143,7 @@ def export_plan(record: dict, object_pose: np.ndarray, arm: Arm | None = None,
         links = sorted({w["collision"]["link"] for w in colliding})
         summary.update(colliding=len(colliding),
                        colliding_orders=[w["order"] for w in colliding], colliding_links=links,
+                       colliding_moves=[w["order"] for w in clear if "move_collision" in w],
                        min_clearance_m=min((w["clearance_m"] for w in clear), default=None))
     trajectory = {"schema": "sponge.trajectory/1", "robot": arm.name, "tip_frame": arm.spec.tip,
                   "joint_names": arm.joint_names, "object_pose": np.round(object_pose, 9).tolist(),
@@ -176,6 +183,10 @@ def _chain(arm: Arm, poses, guesses, checker: CollisionChecker | None = None):
         if first[0] is None:
             first = chain, contact
     return first
+
+
+def _contact_record(contact) -> dict:
+    return {"link": contact.link, "obstacle": contact.obstacle, "distance_m": round(contact.distance, 4)}
 
 
 def played(waypoint: dict) -> bool:
