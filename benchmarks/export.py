@@ -69,7 +69,8 @@ def main():
                 times = []
                 for name, record in plans.items():
                     tic = time.perf_counter()
-                    summary = export_plan(record, pose, arm, CollisionChecker(arm, obstacles[name], pose))["summary"]
+                    summary = export_plan(record, pose, arm, CollisionChecker(arm, obstacles[name], pose,
+                                                                            sponge_size=record["sponge"]["size"]))["summary"]
                     times.append(1000 * (time.perf_counter() - tic) / max(1, summary["waypoints"]))
                     reached += summary["reachable"]
                     clear += summary["reachable"] - summary["colliding"]

@@ -160,27 +160,37 @@ def _collision_vertices(checker, q):
 
 
 def test_the_collision_check_measures_the_arm_against_the_table(panda):
-    # Over a wide flat slab (the "dish": two triangles at the table's height, 30 cm across) the arm's
-    # nearest point to the table is its lowest collision vertex: the check's distance must be that
-    # height, its placements right for every link of the reduced model.
+    # Over a wide flat slab (the "dish": two triangles at the table's height, 30 cm across; the table
+    # 15 cm beyond it) the arm's nearest point to the table is its lowest collision vertex above the
+    # table: the check's distance must be that height, its placements right for every link of the
+    # reduced model. Held 5 cm out no part of the hand is inside the sponge's box.
     side = 0.15
     flat = Obstacles(np.array([[-side, -side, 0], [side, -side, 0], [side, side, 0], [-side, side, 0]], float),
                      np.array([[0, 1, 2], [0, 2, 3]]), 0.0, (np.array([-side, -side]), np.array([side, side])), "mesh")
     pose = np.eye(4)
     pose[:3, 3] = [0.45, 0.0, 0.0]
-    checker = CollisionChecker(panda, flat, pose, clearance=0.01)
+    arm = Arm("panda", tool_offset=0.05)
+    checker = CollisionChecker(arm, flat, pose, clearance=0.01)
     rng = np.random.default_rng(3)
     heights = []
-    for depth in (0.12, 0.05, 0.02, 0.0, -0.01):  # the sponge's face above (or into) the slab, tool down
+    for depth in (0.12, 0.05, 0.02, 0.0, -0.04):  # the sponge's face above (or into) the slab, tool down
         target = tcp_pose(pose, rng.uniform(-0.05, 0.05, 2).tolist() + [depth], [0, 0, 1], rng.uniform(0, np.pi), 0.0)
-        q = panda.inverse(target, panda.guesses())
-        lowest = _collision_vertices(checker, q)[:, 2].min()
+        q = arm.inverse(target, arm.guesses())
+        vertices = _collision_vertices(checker, q)
+        above = np.all(np.abs(vertices[:, :2] - pose[:2, 3]) < side + 0.15, axis=1)
+        lowest = vertices[above, 2].min()
         nearest = checker.nearest(q)
         heights.append(lowest)
         assert nearest.distance == pytest.approx(lowest, abs=5e-4), (depth, nearest)
-        assert nearest.link in ("panda_hand", "panda_leftfinger", "panda_rightfinger")
-        assert checker.collides(q) == (lowest < 0.01)  # within the clearance counts, for the mesh and the box
+        assert (checker.collision(q) is not None) == (lowest < 0.01)  # within the clearance counts, mesh and box
     assert heights[0] > 0.01 > heights[-1]  # both verdicts were tested
+    # Held by its top, the fingertips reach 9 mm into the sponge: with its face on the slab they are
+    # nearer than the clearance, but through the sponge, which is meant to touch; the hand is not.
+    target = tcp_pose(pose, [0.0, 0.0, 0.0], [0, 0, 1], 0.3, 0.0)
+    q = panda.inverse(target, panda.guesses())
+    checker = CollisionChecker(panda, flat, pose, clearance=0.01)
+    assert _collision_vertices(checker, q)[:, 2].min() < 0.01
+    assert checker.collision(q) is None and 0.01 < checker.nearest(q).distance < 0.1
 
 
 @pytest.fixture(scope="module")
@@ -199,7 +209,7 @@ def test_waypoints_that_would_hit_the_dish_are_left_out_and_the_rest_keep_their_
     held = {}
     for offset in (0.018, 0.15):
         arm = panda if offset == 0.018 else Arm("panda", tool_offset=offset)
-        checker = CollisionChecker(arm, plan_obstacles(bowl_plan), pose)
+        checker = CollisionChecker(arm, plan_obstacles(bowl_plan), pose, sponge_size=bowl_plan["sponge"]["size"])
         trajectory = export_plan(bowl_plan, pose, arm, checker)
         summary = trajectory["summary"]
         held[offset] = summary["colliding"]

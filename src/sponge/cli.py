@@ -631,7 +631,8 @@ def cmd_export(args) -> int:
     arm = Arm(spec, tool_offset=_positive(offset, "--tool-offset", "m"))
     if not _finite(args.clearance, "--clearance") >= 0:
         raise SpongeError(f"--clearance must be zero or more (m), got {args.clearance}")
-    checker = None if args.no_collision_check else CollisionChecker(arm, plan_obstacles(record), pose, args.clearance)
+    checker = None if args.no_collision_check else CollisionChecker(arm, plan_obstacles(record), pose, args.clearance,
+                                                                      record["sponge"]["size"])
     trajectory = export_plan(record, pose, arm, checker)
     summary = trajectory["summary"]
     if summary["waypoints"] and not summary["reachable"]:

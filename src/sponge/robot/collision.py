@@ -5,7 +5,8 @@ otherwise the plan's cloud as a surface: triangulated as its camera saw it, tria
 few point spacings dropped (they would bridge a silhouette to what lies behind it). The table is
 a slab under the dish's lowest point (a scan's table frame: z = 0) that reaches ``TABLE_MARGIN``
 beyond the dish's footprint: the part of the table a tool working on the dish can hit, not the part
-the robot may stand on. The sponge itself is not in the URDF: it is meant to touch the dish.
+the robot may stand on. The sponge itself is not in the URDF: it is meant to touch the dish, and the
+arm's parts inside its box (fingertips gripping it) meet the dish only through it.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ from scipy.spatial import Delaunay
 
 from sponge.exceptions import InputError
 from sponge.robot.arm import Arm
+from sponge.sim.sponge_body import SpongeSpec
 
 CLEARANCE = 0.005  # m the arm keeps from the dish and the table by default: the squeezed sponge and the model's error
 TABLE_MARGIN = 0.15  # m of table around the dish's footprint
@@ -94,13 +96,16 @@ class CollisionChecker:
 
     Args:
         clearance: How near (m) the arm may come to either before it counts as a collision.
+        sponge_size: (length, width, thickness) of the sponge on the arm's tool (m).
     """
 
-    def __init__(self, arm: Arm, obstacles: Obstacles, object_pose: np.ndarray, clearance: float = CLEARANCE):
+    def __init__(self, arm: Arm, obstacles: Obstacles, object_pose: np.ndarray, clearance: float = CLEARANCE,
+                 sponge_size=SpongeSpec().size):
         import coal
         import pinocchio as pin
 
         self.arm, self.obstacles, self.clearance, self._pin = arm, obstacles, clearance, pin
+        self.sponge_size = tuple(float(v) for v in sponge_size)
         geometry = arm.collision_geometry()
         moving = [g for g in range(geometry.ngeoms) if geometry.geometryObjects[g].parentJoint != 0]
         dish = coal.BVHModelOBBRSS()
@@ -125,20 +130,42 @@ class CollisionChecker:
         self.data = arm.model.createData()
         self.links = len(moving)
 
-    def collides(self, q) -> bool:
-        """Whether the arm at joint angles ``q`` comes within the clearance of the dish or the table."""
-        return bool(self.links) and self._pin.computeCollisions(self.arm.model, self.data, self.geometry,
-                                                                 self.geometry_data, np.asarray(q, float), True)
+    def collision(self, q) -> Contact | None:
+        """Where the arm at joint angles ``q`` comes within the clearance of the dish or the table (None: clear)."""
+        q = np.asarray(q, dtype=float)
+        if not self.links or not self._pin.computeCollisions(self.arm.model, self.data, self.geometry,
+                                                             self.geometry_data, q, True):
+            return None
+        near = self.nearest(q)
+        return near if near.distance < self.clearance else None
 
     def nearest(self, q) -> Contact | None:
-        """The arm's link nearest to the dish or the table at ``q`` (None: no collision geometry)."""
+        """The arm's nearest approach to the dish or the table at ``q`` (None: no collision geometry).
+
+        Not counted: the parts of the arm inside the sponge's box (a hand's fingertips that grip the
+        sponge by its top reach 9 mm into it): the sponge lies between them and what it presses, so
+        near the dish they only squeeze it.
+        """
         if not self.links:
             return None
-        self._pin.computeDistances(self.arm.model, self.data, self.geometry, self.geometry_data, np.asarray(q, float))
-        k = int(np.argmin([r.min_distance for r in self.geometry_data.distanceResults]))
-        pair = self.geometry.collisionPairs[k]
-        names = [self.geometry.geometryObjects[i].name for i in (pair.first, pair.second)]
-        return Contact(_link_name(names[0]), names[1], float(self.geometry_data.distanceResults[k].min_distance))
+        pin, data = self._pin, self.data
+        pin.computeDistances(self.arm.model, data, self.geometry, self.geometry_data, np.asarray(q, float))
+        pin.updateFramePlacement(self.arm.model, data, self.arm.frame)
+        face = data.oMf[self.arm.frame]
+        best = None
+        for pair, result in zip(self.geometry.collisionPairs, self.geometry_data.distanceResults):
+            if best is not None and result.min_distance >= best.distance:
+                continue
+            if self._in_sponge(face.actInv(np.asarray(result.getNearestPoint1()))):
+                continue
+            names = [self.geometry.geometryObjects[i].name for i in (pair.first, pair.second)]
+            best = Contact(_link_name(names[0]), names[1], float(result.min_distance))
+        return best or Contact("", "", float("inf"))
+
+    def _in_sponge(self, point) -> bool:
+        """Whether a point in the sponge face's frame (z toward the dish) lies inside the sponge's box."""
+        length, width, thickness = self.sponge_size
+        return abs(point[0]) < length / 2 and abs(point[1]) < width / 2 and -thickness <= point[2] <= 1e-9
 
     def along(self, configurations) -> Contact | None:
         """The first collision along joint-space straight lines through ``configurations`` (None: clear)."""
@@ -146,9 +173,9 @@ class CollisionChecker:
         for a, b in zip(path, path[1:] + [None]):
             steps = 1 if b is None else max(1, int(np.ceil(np.abs(b - a).max() / MAX_STEP_RAD)))
             for t in np.arange(steps) / steps:
-                q = a if b is None else a + t * (b - a)
-                if self.collides(q):
-                    return self.nearest(q)
+                contact = self.collision(a if b is None else a + t * (b - a))
+                if contact is not None:
+                    return contact
         return None
 
 
