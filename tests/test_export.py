@@ -258,3 +258,36 @@ def test_export_clearance_options(capsys, tmp_path, plate_plan):
     assert main(base + ["--no-collision-check", "--json"]) == 0
     summary = json.loads(capsys.readouterr().out)
     assert "colliding" not in summary and "collision_check" not in json.loads((out / "trajectory.json").read_text())
+
+
+def test_a_plan_for_an_arm_has_only_presses_it_can_make(tmp_path, capsys):
+    # The same bowl planned for the UR5 at 45 cm, and without it: every waypoint of the plan for the
+    # arm exports clear of the dish and the table; the plan without it has some that do not.
+    pose = ["--object-pose", "0.45,0,0,0,0,0,1"]
+    plan = ["plan", "--dish", "bowl", "--points", "1024", "--centres", "24", "--model", "rigid", "--planner", "greedy",
+            "--target", "0.9", "--out-of-reach", "scale"]
+    exported = {}
+    for name, extra in (("free", []), ("ur5", ["--robot", "ur5", *pose])):
+        assert main(plan + extra + ["--out", str(tmp_path / name)]) == 0
+        assert main(["export", "--plan", str(tmp_path / name / "plan.json"), "--robot", "ur5", *pose,
+                     "--out", str(tmp_path / name / "robot"), "--json"]) == 0
+        exported[name] = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    record = json.loads((tmp_path / "ur5" / "plan.json").read_text())
+    saved = record["robot"]
+    assert saved["robot"] == "ur5" and saved["clearance_m"] == 0.005 and saved["candidates_dropped"] > 0
+    assert saved["candidates_kept"] + saved["candidates_dropped"] >= record["summary"]["candidates"]
+    assert exported["free"]["colliding"] > 0
+    assert exported["ur5"]["colliding"] == 0 and exported["ur5"]["reachable"] == exported["ur5"]["waypoints"]
+    # Replanned (here: half the points clean), the plan is for the same arm.
+    clean = tmp_path / "clean.txt"
+    clean.write_text("\n".join(map(str, range(0, len(record["cloud"]["points"]), 2))))
+    assert main(["replan", "--plan", str(tmp_path / "ur5" / "plan.json"), "--clean", str(clean),
+                 "--out", str(tmp_path / "again")]) == 0
+    assert json.loads((tmp_path / "again" / "plan.json").read_text())["robot"]["object_pose"] == saved["object_pose"]
+    capsys.readouterr()
+    for extra, needle in ((pose, "--object-pose is for planning with an arm"),
+                          (["--robot", "ur5"], "--robot needs --object-pose"),
+                          (["--robot", "ur5", "--object-pose", "9,0,0,0,0,0,1"], "can make none of the")):
+        assert main(plan + extra + ["--out", str(tmp_path / "bad")]) == 2
+        err = capsys.readouterr().err
+        assert needle in err and len(err.strip().splitlines()) == 1 and not (tmp_path / "bad").exists(), err

@@ -353,13 +353,50 @@ def cmd_plan(args) -> int:
         view, source = sees_enough(look(dish), n_points), dish.source
         name = dish.name
     cloud = _cloud_for(model, view, n_points)
-    plan = plan_coverage(cloud, model, settings, start, sponge, press)
+    robot = _press_filter(args, cloud, sponge, None if args.dish is None else dish, "scan_to_dish" in source)
+    try:
+        plan = plan_coverage(cloud, model, settings, start, sponge, press, admissible=robot)
+    except SpongeError as exc:
+        _refuse_if_no_press_is_possible(robot)
+        if robot is None:
+            raise
+        raise SpongeError(f"{exc} (with --robot: of the {robot.kept} of {robot.kept + robot.dropped} candidate presses "
+                          f"the {robot.arm.name} can make)") from None
+    _refuse_if_no_press_is_possible(robot)
     if source.get("normals") == "estimated":  # a cloud file without normals (after its errors, if any)
         _warn_if_too_sparse_for_normals(view)
     record = plan_record(plan, cloud, dish={"name": name, "source": source}, model=_model_record(args.model, model),
                          sponge=dataclasses.asdict(sponge), press=press.to_dict(), start=start,
                          command=["sponge", *sys.argv[1:]])
+    if robot is not None:
+        record["robot"] = robot.record()
     return _write_plan(out, record, plan, cloud, model.name, sponge.size, start, args.json)
+
+
+def _refuse_if_no_press_is_possible(robot) -> None:
+    if robot is not None and robot.kept == 0:
+        raise SpongeError(f"the {robot.arm.name} can make none of the {robot.dropped} candidate presses with the object "
+                          "at --object-pose clear of the dish and the table; move the object (--object-pose) or hold "
+                          "the sponge further out (--tool-offset)")
+
+
+def _press_filter(args, cloud, sponge, dish, scan: bool):
+    """``--robot``'s ``PressFilter`` for ``sponge plan`` (None without ``--robot``)."""
+    from sponge.robot.collision import dish_obstacles
+    from sponge.robot.export import PressFilter
+
+    arm_options = ("tip_frame", "start_joints", "object_pose", "tool_offset")
+    if args.robot is None:
+        given = [f"--{name.replace('_', '-')}" for name in arm_options if getattr(args, name) is not None]
+        if given or args.no_collision_check:
+            raise SpongeError(f"{(given or ['--no-collision-check'])[0]} is for planning with an arm: give --robot too")
+        return None
+    if args.object_pose is None:
+        raise SpongeError("--robot needs --object-pose: where the dish's frame lies in the robot's base frame")
+    mesh = None if dish is None else dish.mesh
+    arm, pose, checker = _arm_and_checker(args, sponge.size, lambda: dish_obstacles(cloud.points, cloud.camera_position,
+                                                                                    mesh, scan))
+    return PressFilter(arm, pose, cloud.points, cloud.normals, checker)
 
 
 def _cloud_for(model, view, n_points: int):
@@ -451,6 +488,7 @@ def cmd_replan(args) -> int:
     from sponge.check.passes import later_pass_settings
     from sponge.plan.plan_file import cloud_from_record, plan_record, read_plan, settings_from_record
     from sponge.plan.planner import plan_coverage
+    from sponge.robot.export import PressFilter
     from sponge.sim.press import PressSpec
     from sponge.sim.sponge_body import SpongeSpec
 
@@ -476,10 +514,13 @@ def cmd_replan(args) -> int:
     model = resolve_model(record["model"]["path"], sponge)
     waypoints = record["waypoints"]
     start = waypoints[-1]["position"] if waypoints else record.get("start")
+    robot = PressFilter.from_record(record)  # a plan for an arm is replanned for it
     plan = plan_coverage(cloud, model, later_pass_settings(settings_from_record(record)), start, sponge, press,
-                         clean=clean)
+                         clean=clean, admissible=robot)
     again = plan_record(plan, cloud, dish=record["dish"], model=record["model"], sponge=record["sponge"],
                         press=record["press"], start=start, command=["sponge", *sys.argv[1:]])
+    if robot is not None:
+        again["robot"] = robot.record()
     again["replanned_from"] = {"plan": str(args.plan), "clean_points": int(clean.sum())}
     if photo is not None:
         again["replanned_from"].update(photo=str(Path(args.after).resolve()), photo_points=photo)
@@ -617,22 +658,13 @@ def cmd_image_coverage(args) -> int:
 
 def cmd_export(args) -> int:
     from sponge.plan.plan_file import read_plan
-    from sponge.robot.arm import Arm, arm_spec
-    from sponge.robot.collision import CollisionChecker, plan_obstacles
-    from sponge.robot.export import export_plan, parse_pose, write_trajectory
+    from sponge.robot.collision import plan_obstacles
+    from sponge.robot.export import export_plan, write_trajectory
 
-    start = None if args.start_joints is None else _floats(args.start_joints, None, "--start-joints")
-    spec = arm_spec(args.robot, args.tip_frame, start)
     _out_folder(args.out, "--out", "trajectory.json and joints.csv")
     record = read_plan(args.plan)
-    pose = parse_pose(args.object_pose)
-    # The hand holds the sponge by its top: the pressing face is one sponge thickness beyond it.
-    offset = record["sponge"]["size"][2] if args.tool_offset is None else args.tool_offset
-    arm = Arm(spec, tool_offset=_positive(offset, "--tool-offset", "m"))
-    if not _finite(args.clearance, "--clearance") >= 0:
-        raise SpongeError(f"--clearance must be zero or more (m), got {args.clearance}")
-    checker = None if args.no_collision_check else CollisionChecker(arm, plan_obstacles(record), pose, args.clearance,
-                                                                      record["sponge"]["size"])
+    arm, pose, checker = _arm_and_checker(args, record["sponge"]["size"], lambda: plan_obstacles(record))
+    spec = arm.spec
     trajectory = export_plan(record, pose, arm, checker)
     summary = trajectory["summary"]
     if summary["waypoints"] and not summary["reachable"]:
@@ -667,6 +699,45 @@ def cmd_export(args) -> int:
               + ("" if clearance is None else f" (nearest {clearance * 1000:.1f} mm)"))
     print(f"wrote {args.out}/trajectory.json and {args.out}/joints.csv")
     return 0
+
+
+def _arm_arguments(parser, robot: str | None, what_clearance_does: str) -> None:
+    """The arm, where the object stands in its base frame, how the sponge is held, and the collision check."""
+    parser.add_argument("--robot", default=robot, help="panda, ur3, ur5, ur10, xarm7 (example-robot-data's URDFs) or a "
+                        ".urdf file (with --tip-frame)" + ("" if robot else "; plans only presses this arm can make"))
+    parser.add_argument("--tip-frame", help="the URDF frame that holds the sponge, z toward the dish (named arms: "
+                        "panda_hand_tcp, tool0, link_eef)")
+    parser.add_argument("--start-joints", help="joint angles the arm starts from and the IK tries first, comma "
+                        "separated (rad; default: the arm's usual start pose, or the middle of its joint ranges)")
+    parser.add_argument("--object-pose", required=robot is not None,
+                        help="the plan's frame in the robot's base frame: x,y,z,qx,qy,qz,qw, or a file with a 4x4 "
+                             "matrix" + ("" if robot else " (with --robot)"))
+    parser.add_argument("--tool-offset", type=float,
+                        help="the tool frame to the sponge's pressing face along its z (m, default: the sponge's "
+                             "thickness, 0.018 for the default sponge)")
+    parser.add_argument("--clearance", type=float, default=0.005,
+                        help=f"how near the arm may come to the dish and the table (m, default 0.005); {what_clearance_does}")
+    parser.add_argument("--no-collision-check", action="store_true",
+                        help="do not check the arm against the dish and the table (for a motion planner of your own)")
+
+
+def _arm_and_checker(args, sponge_size, obstacles):
+    """The arm of ``--robot`` holding the sponge, the object's pose and a collision checker (None with
+    ``--no-collision-check``); ``obstacles``: () -> ``Obstacles``."""
+    from sponge.robot.arm import Arm, arm_spec
+    from sponge.robot.collision import CollisionChecker
+    from sponge.robot.export import parse_pose
+
+    start = None if args.start_joints is None else _floats(args.start_joints, None, "--start-joints")
+    spec = arm_spec(args.robot, args.tip_frame, start)
+    if not _finite(args.clearance, "--clearance") >= 0:
+        raise SpongeError(f"--clearance must be zero or more (m), got {args.clearance}")
+    pose = parse_pose(args.object_pose)
+    # The hand holds the sponge by its top: the pressing face is one sponge thickness beyond it.
+    offset = sponge_size[2] if args.tool_offset is None else args.tool_offset
+    arm = Arm(spec, tool_offset=_positive(offset, "--tool-offset", "m"))
+    checker = None if args.no_collision_check else CollisionChecker(arm, obstacles(), pose, args.clearance, sponge_size)
+    return arm, pose, checker
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -782,6 +853,7 @@ def build_parser() -> argparse.ArgumentParser:
                     help="points in the cloud (default 2048; more or fewer where that many would lie farther "
                          "apart or closer together than in the model's training clouds)")
     pl.add_argument("--seed", type=int, default=0)
+    _arm_arguments(pl, None, "a press that cannot keep it is not planned")
     pl.add_argument("--out", required=True, help="folder for plan.json, plan.png and plan.html")
     pl.add_argument("--json", action="store_true", help="print a one-object JSON summary")
     pl.set_defaults(func=cmd_plan)
@@ -862,22 +934,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     ex = sub.add_parser("export", help="the plan as robot poses and joint angles (Franka Panda, UR, xArm or a URDF)")
     ex.add_argument("--plan", required=True, help="plan.json written by 'sponge plan'")
-    ex.add_argument("--robot", default="panda",
-                    help="panda, ur3, ur5, ur10, xarm7 (example-robot-data's URDFs) or a .urdf file (with --tip-frame)")
-    ex.add_argument("--tip-frame", help="the URDF frame that holds the sponge, z toward the dish (named arms: "
-                    "panda_hand_tcp, tool0, link_eef)")
-    ex.add_argument("--start-joints", help="joint angles the trajectory starts from and the IK tries first, comma "
-                    "separated (rad; default: the arm's usual start pose, or the middle of its joint ranges)")
-    ex.add_argument("--object-pose", required=True,
-                    help="the plan's frame in the robot's base frame: x,y,z,qx,qy,qz,qw, or a file with a 4x4 matrix")
-    ex.add_argument("--tool-offset", type=float,
-                    help="the tool frame to the sponge's pressing face along its z (m, default: the plan's sponge "
-                         "thickness, 0.018 for the default sponge)")
-    ex.add_argument("--clearance", type=float, default=0.005,
-                    help="how near the arm may come to the dish and the table (m, default 0.005); a waypoint that "
-                         "cannot keep it is left out of joints.csv")
-    ex.add_argument("--no-collision-check", action="store_true",
-                    help="do not check the arm against the dish and the table (for a motion planner of your own)")
+    _arm_arguments(ex, "panda", "a waypoint that cannot keep it is left out of joints.csv")
     ex.add_argument("--out", required=True, help="folder for trajectory.json and joints.csv")
     ex.add_argument("--json", action="store_true")
     ex.set_defaults(func=cmd_export)

@@ -22,6 +22,10 @@ the dish frame: the frame of the cloud the plan was made on, Z up):
   (the side of the area per point: a dish gets more or fewer points than asked for where that many
   would lie outside the model's training spacing, see ``perception.density``), ``plan_time_s`` and
   per-stage ``timings``.
+- ``robot`` (only in a plan made with ``--robot``): the arm the presses were kept for (``robot``, ``urdf``,
+  ``tip_frame``, ``start_joints``), ``object_pose`` (4x4, the dish frame in its base frame),
+  ``tool_offset_m``, ``clearance_m`` (null: no collision check), ``candidates_kept`` and
+  ``candidates_dropped``; ``sponge replan`` plans for the same arm.
 - ``waypoints``: in visiting order, each with ``cloud_index``, ``position`` (the press point),
   ``normal`` (unit, out of the surface: the tool approaches along -normal), ``yaw_deg`` (the sponge's
   long side turned about the normal from the dish x axis carried onto the tangent plane),

@@ -159,11 +159,13 @@ def check_cloud(cloud: PointCloud) -> None:
 
 def plan_coverage(cloud: PointCloud, model: ContactModel, settings: PlanSettings = PlanSettings(),
                   start=None, sponge: SpongeSpec = SpongeSpec(), spec: PressSpec = PressSpec(),
-                  clean=None) -> Plan:
+                  clean=None, admissible=None) -> Plan:
     """Plan presses that cover ``settings.target`` of ``cloud`` with as few presses as possible.
 
     ``clean``: (N,) bool points already clean (seen so after an earlier pass): they count as covered
     and no press is planned for them, so the plan covers the target with presses on the rest.
+    ``admissible``: (indices, yaws) -> (K,) bool, the presses allowed (a robot's reach and room,
+    ``robot.export.PressFilter``); None: every press the sponge fits.
     """
     check_cloud(cloud)
     clean = _clean_mask(clean, len(cloud))
@@ -189,7 +191,10 @@ def plan_coverage(cloud: PointCloud, model: ContactModel, settings: PlanSettings
         def predict(indices, yaws):
             return probabilities(indices, yaws) >= model.threshold
 
-        presses, maps, scored = random_covers(predict, lambda i, y: fits(cloud, i, y, sponge, spec), len(cloud),
+        def allowed(index, yaw):
+            return fits(cloud, index, yaw, sponge, spec) and (admissible is None or bool(admissible([index], [yaw])[0]))
+
+        presses, maps, scored = random_covers(predict, allowed, len(cloud),
                                               settings.target, settings.n_sets, settings.seed, clean=clean)
         timings["cover"] = time.perf_counter() - began
         indices = np.array([p[0] for p in presses], dtype=int)
@@ -201,13 +206,14 @@ def plan_coverage(cloud: PointCloud, model: ContactModel, settings: PlanSettings
         indices, yaws, maps = indices[order], yaws[order], maps[order]
         timings["tour"] = time.perf_counter() - tic
     else:
-        candidates = make_candidates(cloud, settings.centres, settings.yaws_deg, sponge, spec, settings.seed)
+        candidates = _admitted(make_candidates(cloud, settings.centres, settings.yaws_deg, sponge, spec, settings.seed),
+                               admissible)
         timings["candidates"] = time.perf_counter() - began
         tic = time.perf_counter()
         probs = probabilities(candidates.indices, candidates.yaws)
         if settings.fill_gaps:
             candidates, probs = _fill_gaps(cloud, probabilities, candidates, probs, strengths, need, settings,
-                                           sponge, spec, clean)
+                                           sponge, spec, clean, admissible)
         timings["predict"] = time.perf_counter() - tic
         matrix = strengths(probs)
         # Clean points need nothing more: their columns are covered whatever the presses.
@@ -287,13 +293,22 @@ def _timed(function, *args):
     return function(*args), time.perf_counter() - tic
 
 
-def _fill_gaps(cloud, probabilities, candidates: Candidates, probs, strengths, need, settings, sponge, spec, clean):
+def _admitted(candidates: Candidates, admissible) -> Candidates:
+    if admissible is None or len(candidates) == 0:
+        return candidates
+    keep = np.asarray(admissible(candidates.indices, candidates.yaws), dtype=bool)
+    return Candidates(candidates.indices[keep], candidates.yaws[keep])
+
+
+def _fill_gaps(cloud, probabilities, candidates: Candidates, probs, strengths, need, settings, sponge, spec, clean,
+               admissible=None):
     """Add candidates centred on the dirty points the candidates cannot cover (once), so few stay unreachable."""
     gaps = np.flatnonzero(~reachable(strengths(probs), need) & ~clean)
     if len(gaps) == 0:
         return candidates, probs
     # One new centre per cluster of gaps: the first gap point left, then those over 1 cm from it, ...
-    extra = candidates_at(cloud, spread_out(cloud.points, gaps, 0.01), settings.yaws_deg, sponge, spec)
+    extra = _admitted(candidates_at(cloud, spread_out(cloud.points, gaps, 0.01), settings.yaws_deg, sponge, spec),
+                      admissible)
     if len(extra) == 0:
         return candidates, probs
     return candidates.extended(extra.indices, extra.yaws), np.vstack(

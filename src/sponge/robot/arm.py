@@ -121,6 +121,11 @@ class Arm:
         self.frame = model.addFrame(pin.Frame("sponge_face", tip.parentJoint, tip.placement * face,
                                               pin.FrameType.OP_FRAME))
         self.model, self.data = model, model.createData()
+        # No pose farther than this from the first joint is reachable: the chain's link lengths added up.
+        tip_frame = model.frames[self.frame]
+        chain_links = [model.jointPlacements[j].translation for j in model.supports[tip_frame.parentJoint].tolist()[2:]]
+        self.base = model.jointPlacements[1].translation.copy()
+        self.max_reach = float(sum(np.linalg.norm(t) for t in chain_links) + np.linalg.norm(tip_frame.placement.translation))
         self.lower, self.upper = model.lowerPositionLimit.copy(), model.upperPositionLimit.copy()
         self.joint_names = [model.names[j] for j in range(1, model.njoints)]
         if spec.start is None:
@@ -176,6 +181,8 @@ class Arm:
         ends as near its guess as the pose allows instead of drifting along its self-motion.
         """
         pin = self._pin
+        if np.linalg.norm(np.asarray(target[:3, 3], dtype=float) - self.base) > self.max_reach:
+            return None  # beyond what the links can span: no need to search
         goal = pin.SE3(np.asarray(target[:3, :3], dtype=float), np.asarray(target[:3, 3], dtype=float))
         redundant = self.model.nv > 6
         for guess in guesses:

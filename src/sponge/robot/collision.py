@@ -57,7 +57,6 @@ def plan_obstacles(record: dict) -> Obstacles:
     """The dish and table of a plan record (see the module docstring)."""
     from sponge.check.execute import dish_for_plan
 
-    points = np.asarray(record["cloud"]["points"], dtype=float)
     source = record["dish"]["source"]
     mesh = None
     if "cloud_path" not in source:
@@ -65,15 +64,21 @@ def plan_obstacles(record: dict) -> Obstacles:
             mesh = dish_for_plan(record).mesh
         except InputError:  # the mesh moved or changed: the cloud still says where the surface is
             mesh = None
+    return dish_obstacles(np.asarray(record["cloud"]["points"], dtype=float),
+                          np.asarray(record["cloud"]["camera_position"], dtype=float), mesh, "scan_to_dish" in source)
+
+
+def dish_obstacles(points: np.ndarray, camera_position, mesh=None, scan: bool = False) -> Obstacles:
+    """The dish (its ``mesh``, else the cloud's ``points`` as a surface) and the table under it (a ``scan``'s
+    table frame: z = 0; else the dish's lowest point)."""
     if mesh is not None:
         vertices, faces, dish_from = np.asarray(mesh.vertices, float), np.asarray(mesh.faces, np.int64), "mesh"
         table = float(vertices[:, 2].min())
     else:
-        vertices, dish_from = points, "cloud"
-        faces = cloud_surface(points, np.asarray(record["cloud"]["camera_position"], dtype=float))
-        table = 0.0 if "scan_to_dish" in source else float(points[:, 2].min())  # a scan's table frame
-    extent = vertices if dish_from == "mesh" else points
-    return Obstacles(vertices, faces, table, (extent[:, :2].min(axis=0), extent[:, :2].max(axis=0)), dish_from)
+        vertices, dish_from = np.asarray(points, dtype=float), "cloud"
+        faces = cloud_surface(vertices, np.asarray(camera_position, dtype=float))
+        table = 0.0 if scan else float(vertices[:, 2].min())
+    return Obstacles(vertices, faces, table, (vertices[:, :2].min(axis=0), vertices[:, :2].max(axis=0)), dish_from)
 
 
 def cloud_surface(points: np.ndarray, camera_position: np.ndarray) -> np.ndarray:

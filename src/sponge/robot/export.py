@@ -16,8 +16,8 @@ from scipy.spatial.transform import Rotation
 
 from sponge.exceptions import InputError
 from sponge.plan.plan_file import write_json
-from sponge.robot.arm import Arm
-from sponge.robot.collision import TABLE_MARGIN, CollisionChecker
+from sponge.robot.arm import ARMS, Arm, arm_spec, robots_folder
+from sponge.robot.collision import TABLE_MARGIN, CollisionChecker, plan_obstacles
 from sponge.sim.frames import tool_rotation
 
 PHASES = ("approach", "press", "retreat")
@@ -106,7 +106,7 @@ def export_plan(record: dict, object_pose: np.ndarray, arm: Arm | None = None,
         for flipped in (False, True):
             yaw = np.radians(w["yaw_deg"]) + (np.pi if flipped else 0.0)
             poses = [tcp_pose(object_pose, w["position"], w["normal"], yaw, lifts[phase]) for phase in PHASES]
-            chain, contact = _chain(arm, poses, arm.guesses(previous, seed=w["order"]), checker)
+            chain, contact = _chain(arm, poses, arm.guesses(previous, seed=0), checker)
             if chain is not None:
                 phases = {phase: {**_pose_record(pose), "joints": np.round(q, 6).tolist()}
                           for phase, pose, q in zip(PHASES, poses, chain)}
@@ -183,6 +183,68 @@ def _chain(arm: Arm, poses, guesses, checker: CollisionChecker | None = None):
         if first[0] is None:
             first = chain, contact
     return first
+
+
+# The guesses a plan's presses are tried from before they are dropped (``PressFilter``): the start
+# pose and the first of the export's seeded restarts, so that every press kept is one the export
+# finds (from the same guess the IK and the check give the same chain).
+FILTER_RESTARTS = 2
+
+
+class PressFilter:
+    """Which candidate presses an arm can make, for ``plan_coverage(admissible=...)``.
+
+    A press is kept where its approach, press and retreat (``approach`` / ``retreat`` m along the
+    normal) are one chain from the arm's start pose or ``FILTER_RESTARTS`` seeded restarts, at its
+    yaw or half turned, and, with a ``checker``, clear of the dish and the table.
+    """
+
+    def __init__(self, arm: Arm, object_pose: np.ndarray, points: np.ndarray, normals: np.ndarray,
+                 checker: CollisionChecker | None = None, approach: float = 0.05, retreat: float = 0.05):
+        self.arm, self.object_pose, self.checker = arm, np.asarray(object_pose, dtype=float), checker
+        self.points, self.normals, self.lifts = points, normals, (approach, 0.0, retreat)
+        self.kept = self.dropped = 0
+
+    def __call__(self, indices, yaws) -> np.ndarray:
+        mask = np.array([self.feasible(int(i), float(y)) for i, y in zip(indices, yaws)], dtype=bool)
+        self.kept += int(mask.sum())
+        self.dropped += int((~mask).sum())
+        return mask
+
+    @classmethod
+    def from_record(cls, record: dict) -> PressFilter | None:
+        """The filter a plan record was made with (``record``'s "robot"; None: made without one)."""
+        saved = record.get("robot")
+        if not saved:
+            return None
+        named = ARMS.get(saved["robot"])
+        same = named is not None and (robots_folder() / named.urdf) == Path(saved["urdf"])
+        arm = Arm(arm_spec(saved["robot"] if same else saved["urdf"], saved["tip_frame"], saved["start_joints"]),
+                  tool_offset=saved["tool_offset_m"])
+        pose = np.asarray(saved["object_pose"], dtype=float)
+        checker = None if saved["clearance_m"] is None else CollisionChecker(
+            arm, plan_obstacles(record), pose, saved["clearance_m"], record["sponge"]["size"])
+        return cls(arm, pose, np.asarray(record["cloud"]["points"], float), np.asarray(record["cloud"]["normals"], float),
+                   checker, record.get("approach_offset_m", 0.05), record.get("retreat_offset_m", 0.05))
+
+    def record(self) -> dict:
+        """What ``plan.json`` records of the arm the plan was made for."""
+        checker = self.checker
+        return {"robot": self.arm.name, "urdf": str(self.arm.urdf_path), "tip_frame": self.arm.spec.tip,
+                "start_joints": self.arm.start.tolist(),
+                "object_pose": np.round(self.object_pose, 9).tolist(), "tool_offset_m": self.arm.tool_offset,
+                "clearance_m": None if checker is None else checker.clearance,
+                "candidates_kept": self.kept, "candidates_dropped": self.dropped}
+
+    def feasible(self, index: int, yaw: float) -> bool:
+        for turn in (0.0, np.pi):
+            poses = [tcp_pose(self.object_pose, self.points[index], self.normals[index], yaw + turn, lift)
+                     for lift in self.lifts]
+            guesses = self.arm.guesses(None, restarts=FILTER_RESTARTS, seed=0)
+            chain, contact = _chain(self.arm, poses, guesses, self.checker)
+            if chain is not None and contact is None:
+                return True
+        return False
 
 
 def _contact_record(contact) -> dict:
