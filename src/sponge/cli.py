@@ -363,6 +363,10 @@ def cmd_plan(args) -> int:
         raise SpongeError(f"{exc} (with --robot: of the {robot.kept} of {robot.kept + robot.dropped} candidate presses "
                           f"the {robot.arm.name} can make)") from None
     _refuse_if_no_press_is_possible(robot)
+    if robot is not None:
+        clear = "clear of the dish and the table" if robot.checker is not None else "(collisions not checked)"
+        print(f"sponge: note: {robot.kept} of {robot.kept + robot.dropped} candidate presses are ones the "
+              f"{robot.arm.name} can make {clear}; the plan uses only those", file=sys.stderr)
     if source.get("normals") == "estimated":  # a cloud file without normals (after its errors, if any)
         _warn_if_too_sparse_for_normals(view)
     record = plan_record(plan, cloud, dish={"name": name, "source": source}, model=_model_record(args.model, model),
@@ -375,9 +379,10 @@ def cmd_plan(args) -> int:
 
 def _refuse_if_no_press_is_possible(robot) -> None:
     if robot is not None and robot.kept == 0:
+        clear = " clear of the dish and the table" if robot.checker is not None else ""
         raise SpongeError(f"the {robot.arm.name} can make none of the {robot.dropped} candidate presses with the object "
-                          "at --object-pose clear of the dish and the table; move the object (--object-pose) or hold "
-                          "the sponge further out (--tool-offset)")
+                          f"at --object-pose{clear}; move the object (--object-pose) or hold the sponge further out "
+                          "(--tool-offset)")
 
 
 def _press_filter(args, cloud, sponge, dish, scan: bool):
@@ -675,15 +680,15 @@ def cmd_export(args) -> int:
                           f"object at --object-pose; place the object {where}")
     write_trajectory(args.out, trajectory)
     if summary.get("collision_checked") is False:
-        print(f"warning: the {spec.name} URDF has no collision geometry: the export could not check the arm "
+        print(f"sponge: warning: the {spec.name} URDF has no collision geometry: the export could not check the arm "
               "against the dish and the table", file=sys.stderr)
     if summary.get("colliding"):
-        print(f"warning: {summary['colliding']} of {summary['waypoints']} waypoints would bring the arm within "
+        print(f"sponge: warning: {summary['colliding']} of {summary['waypoints']} waypoints would bring the arm within "
               f"{args.clearance * 1000:g} mm of the dish or the table ({', '.join(summary['colliding_links'])}) and "
               f"are left out of joints.csv: hold the sponge further out (--tool-offset, now {arm.tool_offset:g} m; "
               f"0.1 is a 10 cm holder) or move the object (--object-pose)", file=sys.stderr)
     if summary.get("colliding_moves"):
-        print(f"warning: the joint-space moves to waypoints {summary['colliding_moves']} from the one before them "
+        print(f"sponge: warning: the joint-space moves to waypoints {summary['colliding_moves']} from the one before them "
               "pass within the clearance of the dish or the table: plan those moves with a motion planner",
               file=sys.stderr)
     if args.json:

@@ -20,10 +20,13 @@ from sponge.exceptions import InputError
 from sponge.robot.arm import Arm
 from sponge.sim.sponge_body import SpongeSpec
 
-CLEARANCE = 0.005  # m the arm keeps from the dish and the table by default: the squeezed sponge and the model's error
+CLEARANCE = 0.005  # m the arm keeps from the dish and the table by default: for the object pose's error
 TABLE_MARGIN = 0.15  # m of table around the dish's footprint
 TABLE_THICKNESS = 0.05
-MAX_STEP_RAD = 0.05  # joint-space moves are checked at least this finely
+# A joint-space move is checked at configurations this close (no joint turns more, the sponge's face
+# moves no farther between them): finer than a dish's 2-4 mm wall is thick where the tool moves most.
+MAX_STEP_RAD = 0.02
+MAX_STEP_M = 0.004
 
 
 @dataclasses.dataclass(frozen=True)
@@ -176,7 +179,10 @@ class CollisionChecker:
         """The first collision along joint-space straight lines through ``configurations`` (None: clear)."""
         path = [np.asarray(q, dtype=float) for q in configurations]
         for a, b in zip(path, path[1:] + [None]):
-            steps = 1 if b is None else max(1, int(np.ceil(np.abs(b - a).max() / MAX_STEP_RAD)))
+            steps = 1
+            if b is not None:
+                travel = np.linalg.norm(self.arm.forward(b)[:3, 3] - self.arm.forward(a)[:3, 3])
+                steps = max(1, int(np.ceil(max(np.abs(b - a).max() / MAX_STEP_RAD, travel / MAX_STEP_M))))
             for t in np.arange(steps) / steps:
                 contact = self.collision(a if b is None else a + t * (b - a))
                 if contact is not None:
