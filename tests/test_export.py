@@ -9,7 +9,7 @@ from sponge.cli import main
 from sponge.exceptions import InputError
 from sponge.robot.arm import ARMS, Arm, arm_spec, robots_folder
 from sponge.robot.collision import CollisionChecker, Obstacles, cloud_surface, plan_obstacles
-from sponge.robot.export import PHASES, export_plan, joint_steps, parse_pose, played, tcp_pose
+from sponge.robot.export import PHASES, export_plan, joint_steps, parse_pose, played, tcp_pose, write_trajectory
 
 
 @pytest.fixture(scope="module")
@@ -228,7 +228,6 @@ def test_waypoints_that_would_hit_the_dish_are_left_out_and_the_rest_keep_their_
                 assert w["collision"]["link"] in summary["colliding_links"]
         assert summary["colliding_orders"] == [w["order"] for w in trajectory["waypoints"] if w["reachable"] and not played(w)]
         write = tmp_path / str(offset)
-        from sponge.robot.export import write_trajectory
         write_trajectory(write, trajectory)
         rows = list(csv.reader(open(write / "joints.csv")))
         assert len(rows) == 2 + 3 * (summary["reachable"] - summary["colliding"])
