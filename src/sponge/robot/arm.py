@@ -19,6 +19,8 @@ import numpy as np
 
 from sponge.exceptions import InputError
 
+_EYE6 = np.eye(6)
+
 
 @dataclasses.dataclass(frozen=True)
 class ArmSpec:
@@ -196,11 +198,13 @@ class Arm:
                     return q
                 jacobian = pin.computeFrameJacobian(self.model, self.data, q, self.frame, pin.LOCAL)
                 jacobian = pin.Jlog6(offset) @ jacobian
-                gram = jacobian @ jacobian.T + damping * np.eye(6)
-                step = jacobian.T @ np.linalg.solve(gram, error)
-                if redundant:
+                gram = jacobian @ jacobian.T + damping * _EYE6
+                if redundant:  # the task step and the pull's part in the task space, in one solve
                     pull = rest_gain * (rest - q)
-                    step += pull - jacobian.T @ np.linalg.solve(gram, jacobian @ pull)
+                    both = np.linalg.solve(gram, np.column_stack([error, jacobian @ pull]))
+                    step = jacobian.T @ (both[:, 0] - both[:, 1]) + pull
+                else:
+                    step = jacobian.T @ np.linalg.solve(gram, error)
                 largest = np.abs(step).max()
                 if largest > max_step:
                     step *= max_step / largest

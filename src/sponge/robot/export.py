@@ -170,18 +170,26 @@ def _chain(arm: Arm, poses, guesses, checker: CollisionChecker | None = None):
     """
     first = None, None
     for guess in guesses:
-        chain = [arm.inverse(poses[0], [guess])]
-        for pose in poses[1:]:
-            if chain[-1] is None:
+        # With a colliding chain in hand to report, a guess is given up at its first collision: the
+        # same verdict as checking its whole chain, without solving the phases after it.
+        early = checker is not None and first[0] is not None
+        chain, contact = [], None
+        for pose in poses:
+            q = arm.inverse(pose, [chain[-1] if chain else guess])
+            if q is None:
                 break
-            chain.append(arm.inverse(pose, [chain[-1]]))
-        if len(chain) < len(poses) or chain[-1] is None:
+            chain.append(q)
+            if early:
+                contact = checker.along(chain[-2:])
+                if contact is not None:
+                    break
+        if len(chain) < len(poses) or contact is not None:
             continue
-        contact = None if checker is None else checker.along(chain)
+        if checker is not None and not early:
+            contact = checker.along(chain)
         if contact is None:
             return chain, None
-        if first[0] is None:
-            first = chain, contact
+        first = chain, contact
     return first
 
 
