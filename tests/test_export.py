@@ -290,3 +290,24 @@ def test_a_plan_for_an_arm_has_only_presses_it_can_make(tmp_path, capsys):
         assert main(plan + extra + ["--out", str(tmp_path / "bad")]) == 2
         err = capsys.readouterr().err
         assert needle in err and len(err.strip().splitlines()) == 1 and not (tmp_path / "bad").exists(), err
+
+
+def test_a_chain_is_turned_by_whole_turns_to_start_nearest_the_previous_joints():
+    # The UR5's joints have two turns of range (its elbow one): a restart's chain can sit a whole turn
+    # from where the arm is; the same poses a whole turn back are reached without winding a joint.
+    arm = Arm("ur5")
+    rng = np.random.default_rng(2)
+    for _ in range(20):
+        path = rng.uniform(arm.lower, arm.upper, (3, arm.joints)) * 0.5 + rng.uniform(-0.2, 0.2, (3, arm.joints))
+        previous = rng.uniform(arm.lower, arm.upper)
+        turned = arm.nearest_turns(path, previous)
+        whole = (turned - path) / (2 * np.pi)
+        assert np.allclose(whole, np.round(whole)) and np.all(np.ptp(whole, axis=0) < 1e-9)  # whole turns, per joint
+        assert np.all(turned >= arm.lower - 1e-9) and np.all(turned <= arm.upper + 1e-9)
+        for q, original in zip(turned, path):  # the same poses
+            assert np.allclose(arm.forward(q), arm.forward(original), atol=1e-9)
+        for j in range(arm.joints):  # no other whole turn within the limits starts nearer
+            for k in (-2, -1, 1, 2):
+                other = turned[:, j] + 2 * np.pi * k
+                if other.min() >= arm.lower[j] and other.max() <= arm.upper[j]:
+                    assert abs(turned[0, j] - previous[j]) <= abs(other[0] - previous[j]) + 1e-9

@@ -130,6 +130,9 @@ class Arm:
         self.max_reach = float(sum(np.linalg.norm(t) for t in chain_links) + np.linalg.norm(tip_frame.placement.translation))
         self.lower, self.upper = model.lowerPositionLimit.copy(), model.upperPositionLimit.copy()
         self.joint_names = [model.names[j] for j in range(1, model.njoints)]
+        # Revolute joints (RX/RY/RZ, RevoluteUnaligned): turned by a whole turn they give the same pose.
+        self.revolute = np.array([model.joints[j].shortname().startswith("JointModelR")
+                                  for j in range(1, model.njoints)])
         if spec.start is None:
             self.start = np.where(np.isfinite(self.lower + self.upper), (self.lower + self.upper) / 2, 0.0)
         else:
@@ -210,6 +213,18 @@ class Arm:
                     step *= max_step / largest
                 q = np.clip(pin.integrate(self.model, q, step), self.lower, self.upper)
         return None
+
+    def nearest_turns(self, path, previous) -> np.ndarray:
+        """``path`` ((P, J) joint angles) with each revolute joint turned by the whole turns that bring
+        its first angle nearest to ``previous`` while every angle stays within the limits: the same
+        poses, reached without winding a joint round (a UR wrist has two turns of range)."""
+        path = np.array(path, dtype=float)
+        for j in np.flatnonzero(self.revolute):
+            options = [path[:, j] + 2 * np.pi * k for k in (-2, -1, 0, 1, 2)]
+            options = [o for o in options if o.min() >= self.lower[j] - 1e-9 and o.max() <= self.upper[j] + 1e-9]
+            if options:
+                path[:, j] = min(options, key=lambda o: abs(o[0] - previous[j]))
+        return path
 
     def guesses(self, previous=None, restarts: int = 6, seed: int = 0):
         """Start points for the IK: the previous solution, the start pose, then seeded random ones."""

@@ -108,6 +108,7 @@ def export_plan(record: dict, object_pose: np.ndarray, arm: Arm | None = None,
             poses = [tcp_pose(object_pose, w["position"], w["normal"], yaw, lifts[phase]) for phase in PHASES]
             chain, contact = _chain(arm, poses, arm.guesses(previous, seed=0), checker)
             if chain is not None:
+                chain = arm.nearest_turns(chain, previous)  # a restart's branch can lie a whole turn away
                 phases = {phase: {**_pose_record(pose), "joints": np.round(q, 6).tolist()}
                           for phase, pose, q in zip(PHASES, poses, chain)}
                 # The move there from the previous waypoint, in joint space as joints.csv plays it.
