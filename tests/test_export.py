@@ -277,6 +277,10 @@ def test_a_plan_for_an_arm_has_only_presses_it_can_make(tmp_path, capsys):
     assert saved["candidates_kept"] + saved["candidates_dropped"] >= record["summary"]["candidates"]
     assert exported["free"]["colliding"] > 0
     assert exported["ur5"]["colliding"] == 0 and exported["ur5"]["reachable"] == exported["ur5"]["waypoints"]
+    # Exported for another arm than it was made for, it says so.
+    assert main(["export", "--plan", str(tmp_path / "ur5" / "plan.json"), "--robot", "panda", *pose,
+                 "--out", str(tmp_path / "ur5" / "panda"), "--json"]) == 0
+    assert "the plan was made for the ur5" in capsys.readouterr().err
     # Replanned (here: half the points clean), the plan is for the same arm.
     clean = tmp_path / "clean.txt"
     clean.write_text("\n".join(map(str, range(0, len(record["cloud"]["points"]), 2))))

@@ -662,6 +662,8 @@ def cmd_image_coverage(args) -> int:
 
 
 def cmd_export(args) -> int:
+    import numpy as np
+
     from sponge.plan.plan_file import read_plan
     from sponge.robot.collision import plan_obstacles
     from sponge.robot.export import export_plan, write_trajectory
@@ -670,6 +672,12 @@ def cmd_export(args) -> int:
     record = read_plan(args.plan)
     arm, pose, checker = _arm_and_checker(args, record["sponge"]["size"], lambda: plan_obstacles(record))
     spec = arm.spec
+    made_for = record.get("robot")
+    if made_for and (made_for["robot"] != arm.name or abs(made_for["tool_offset_m"] - arm.tool_offset) > 1e-9
+                     or not np.allclose(made_for["object_pose"], pose, atol=1e-6)):
+        print(f"sponge: note: the plan was made for the {made_for['robot']} with a {made_for['tool_offset_m']:g} m tool "
+              f"offset and its own --object-pose; exported for the {arm.name} with a {arm.tool_offset:g} m one here, "
+              "some of its presses may be out of reach or collide", file=sys.stderr)
     trajectory = export_plan(record, pose, arm, checker)
     summary = trajectory["summary"]
     if summary["waypoints"] and not summary["reachable"]:
