@@ -166,7 +166,7 @@ def test_the_collision_check_measures_the_arm_against_the_table(panda):
     # reduced model. Held 5 cm out no part of the hand is inside the sponge's box.
     side = 0.15
     flat = Obstacles(np.array([[-side, -side, 0], [side, -side, 0], [side, side, 0], [-side, side, 0]], float),
-                     np.array([[0, 1, 2], [0, 2, 3]]), 0.0, (np.array([-side, -side]), np.array([side, side])), "mesh")
+                     np.array([[0, 1, 2], [0, 2, 3]]), 0.0, "mesh")
     pose = np.eye(4)
     pose[:3, 3] = [0.45, 0.0, 0.0]
     arm = Arm("panda", tool_offset=0.05)

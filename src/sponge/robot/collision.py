@@ -36,15 +36,18 @@ class Obstacles:
     Attributes:
         vertices, faces: The dish's surface.
         table_height: Where the table's top lies (z, m).
-        footprint: ((x, y) low, (x, y) high) corners of the dish's extent on the table.
         dish_from: "mesh" or "cloud".
     """
 
     vertices: np.ndarray
     faces: np.ndarray
     table_height: float
-    footprint: tuple
     dish_from: str
+
+    @property
+    def footprint(self) -> tuple[np.ndarray, np.ndarray]:
+        """The (x, y) low and high corners of the dish's extent on the table."""
+        return self.vertices[:, :2].min(axis=0), self.vertices[:, :2].max(axis=0)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -66,7 +69,7 @@ def plan_obstacles(record: dict) -> Obstacles:
         try:
             mesh = dish_for_plan(record).mesh
         except InputError:  # the mesh moved or changed: the cloud still says where the surface is
-            mesh = None
+            pass
     return dish_obstacles(np.asarray(record["cloud"]["points"], dtype=float),
                           np.asarray(record["cloud"]["camera_position"], dtype=float), mesh, "scan_to_dish" in source)
 
@@ -81,7 +84,7 @@ def dish_obstacles(points: np.ndarray, camera_position, mesh=None, scan: bool = 
         vertices, dish_from = np.asarray(points, dtype=float), "cloud"
         faces = cloud_surface(vertices, np.asarray(camera_position, dtype=float))
         table = 0.0 if scan else float(vertices[:, 2].min())
-    return Obstacles(vertices, faces, table, (vertices[:, :2].min(axis=0), vertices[:, :2].max(axis=0)), dish_from)
+    return Obstacles(vertices, faces, table, dish_from)
 
 
 def cloud_surface(points: np.ndarray, camera_position: np.ndarray) -> np.ndarray:
