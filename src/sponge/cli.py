@@ -214,7 +214,7 @@ def cmd_dataset_info(args) -> int:
 
 def cmd_train(args) -> int:
     from sponge.model.heightmap import SYMMETRIES
-    from sponge.model.nets import ARCHS, BACKBONES
+    from sponge.model.nets import ARCHS, BACKBONES, PAPER_NETS
     from sponge.model.train import train
 
     if args.arch not in ARCHS:
@@ -223,6 +223,8 @@ def cmd_train(args) -> int:
         raise SpongeError(f"unknown --backbone {args.backbone!r}; use one of {', '.join(BACKBONES)}")
     if args.symmetry not in SYMMETRIES:
         raise SpongeError(f"unknown --symmetry {args.symmetry!r}; use one of {', '.join(SYMMETRIES)}")
+    if args.paper_net not in PAPER_NETS:
+        raise SpongeError(f"unknown --paper-net {args.paper_net!r}; use one of {', '.join(PAPER_NETS)}")
     if args.epochs < 1 or args.batch < 1:
         raise SpongeError("--epochs and --batch must be at least 1")
     if args.patience < 1:
@@ -235,7 +237,7 @@ def cmd_train(args) -> int:
     train(args.data, arch=args.arch, out=args.out, epochs=args.epochs, batch=args.batch, lr=args.lr,
           patience=args.patience, seed=args.seed, max_minutes=args.max_minutes, command=["sponge", *sys.argv[1:]],
           init=args.init, backbone=args.backbone, symmetry=args.symmetry, teacher=args.teacher,
-          teacher_weight=args.teacher_weight, drop_points=args.drop_points)
+          teacher_weight=args.teacher_weight, drop_points=args.drop_points, paper_net=args.paper_net)
     return 0
 
 
@@ -801,6 +803,9 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--symmetry", default="average",
                    help="height map: average (U-Net on the patch and on it half turned) or canonical "
                         "(once, on the patch mirrored into a canonical image: half the work)")
+    t.add_argument("--paper-net", default="qi",
+                   help="paper model's network: qi (Qi et al.'s PointNet segmentation network, as the "
+                        "paper) or compact (a smaller PointNet, the paper model before 2026-12-25)")
     t.add_argument("--out", required=True, help="folder for model.pt and card.json; a training run stopped "
                                             "there (its checkpoint.pt) is resumed when started again")
     t.add_argument("--epochs", type=int, default=60)

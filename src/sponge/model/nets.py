@@ -1,8 +1,9 @@
 """The learned contact models: the paper's whole-cloud PointNet and our local-patch models.
 
 - ``paper``: a PointNet segmentation network on every cloud point with xyz (zero-mean), normal, and
-  [sin yaw, cos yaw] at the contact point ([0, 0] elsewhere), as in the SPONGE paper. It sees where
-  the dish stands.
+  [sin yaw, cos yaw] at the contact point ([0, 0] elsewhere), as in the SPONGE paper: Qi et al.'s
+  network (``model/paper_pointnet.py``) or, for models trained before it, the compact
+  ``PointNetSeg``. It sees where the dish stands.
 - ``local``: the patch around the contact point in the tool frame (z along the contact normal, x
   along the sponge's long side at the yaw), invariant to where the dish stands and how it is turned,
   with one of two backbones:
@@ -29,12 +30,14 @@ from torch import nn
 from sponge.exceptions import InputError
 from sponge.model.base import ContactModel
 from sponge.model.heightmap import REACH, SYMMETRIES, HeightmapNet, fuse_batch_norms, patch_batch, patch_tree
+from sponge.model.paper_pointnet import PaperPointNet
 from sponge.perception.camera import PointCloud
 from sponge.sim.frames import tool_rotation
 from sponge.sim.sponge_body import SpongeSpec
 
 ARCHS = ("local", "paper")
 BACKBONES = ("heightmap", "pointnet")
+PAPER_NETS = ("qi", "compact")
 # Fewer batches than this run one after the other: the threads side by side cost their start and
 # PyTorch's thread count set in each (which clears oneDNN's cache); with two batches side by side
 # the paper planner's steps of about 50 maps made its plan of the built-in bowl 12 -> 17 s.
@@ -102,6 +105,9 @@ class NetConfig:
     grid_width: int = 16  # heightmap: channels of the first U-Net level
     symmetry: str = "average"  # heightmap: how the sponge's symmetry is built in (model/heightmap.py)
     coord_scale: float = 0.1  # paper: centred xyz are divided by this (m) so inputs are of order one
+    # paper: "qi", Qi et al.'s segmentation network (model/paper_pointnet.py), what the paper used;
+    # "compact", ``PointNetSeg`` at ``width`` / ``global_dim`` (the paper model until 2026-12-25).
+    paper_net: str = "qi"
     reach: tuple = REACH  # heightmap: the tool-frame box whose points are scored (model/heightmap.py)
 
     def __post_init__(self):
@@ -134,7 +140,9 @@ class NetConfig:
         """
         if self.heightmap:
             return 32
-        return 8 if self.arch == "local" else 2
+        if self.arch == "paper":
+            return 1 if self.paper_net == "qi" else 2
+        return 8
 
     @property
     def in_dim(self) -> int:
@@ -199,7 +207,7 @@ def native_bf16() -> bool:
 
 
 class LearnedContact(ContactModel):
-    """A trained network (``PointNetSeg`` or ``HeightmapNet``) behind the contact-model interface.
+    """A trained network (``PointNetSeg``, ``PaperPointNet`` or ``HeightmapNet``) behind the contact-model interface.
 
     Args:
         bf16: Run inference in bfloat16 (default: where the CPU does it in hardware).
@@ -209,7 +217,11 @@ class LearnedContact(ContactModel):
         self.net = net.eval()
         # What predicts: the same net with its batch norms folded into the convolutions (``self.net``
         # stays as trained, for saving).
-        self.inference_net = fuse_batch_norms(copy.deepcopy(self.net)) if config.heightmap else self.net
+        self.inference_net = self.net
+        if config.heightmap:
+            self.inference_net = fuse_batch_norms(copy.deepcopy(self.net))
+        elif isinstance(self.net, PaperPointNet):
+            self.inference_net = copy.deepcopy(self.net).fold_batch_norms()
         self.config = config
         self.card = card or {}
         self.name = config.arch
@@ -304,9 +316,13 @@ def build_net(config: NetConfig, seed: int = 0) -> nn.Module:
         raise InputError(f"unknown backbone {config.backbone!r}; use one of {', '.join(BACKBONES)}")
     if config.symmetry not in SYMMETRIES:
         raise InputError(f"unknown symmetry {config.symmetry!r}; use one of {', '.join(SYMMETRIES)}")
+    if config.paper_net not in PAPER_NETS:
+        raise InputError(f"unknown paper net {config.paper_net!r}; use one of {', '.join(PAPER_NETS)}")
     torch.manual_seed(seed)
     if config.heightmap:
         return HeightmapNet(config.grid, config.cell, config.grid_width, symmetry=config.symmetry)
+    if config.arch == "paper" and config.paper_net == "qi":
+        return PaperPointNet(config.in_dim)
     return PointNetSeg(config.in_dim, config.width, config.global_dim, config.stages)
 
 
@@ -322,8 +338,10 @@ def load_model(folder: str | Path) -> LearnedContact:
                          "train one with 'sponge train' or use --model default")
     try:
         card = json.loads(card_path.read_text())
-        # Cards from before the height map, the paper model's coordinate scale and the symmetry choice:
-        config = NetConfig(**{"backbone": "pointnet", "coord_scale": 1.0, "symmetry": "average", **card["net"]})
+        # Cards from before the height map, the paper model's coordinate scale, the symmetry choice and
+        # Qi et al.'s network:
+        config = NetConfig(**{"backbone": "pointnet", "coord_scale": 1.0, "symmetry": "average",
+                              "paper_net": "compact", **card["net"]})
         net = build_net(config)
         net.load_state_dict(torch.load(weights, weights_only=True))
     except (ValueError, KeyError, RuntimeError, TypeError) as exc:

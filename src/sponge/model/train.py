@@ -18,6 +18,7 @@ from sponge.exceptions import InputError
 from sponge.model.base import contact_metrics, require_sponge
 from sponge.model.heightmap import REACH, local_patch
 from sponge.model.nets import LearnedContact, NetConfig, build_net, load_model, local_inputs, paper_inputs
+from sponge.model.paper_pointnet import PaperPointNet
 
 TRAIN_POINTS = 512
 CHECKPOINT = "checkpoint.pt"  # in the output folder while training runs; a stopped run resumes from it
@@ -152,7 +153,7 @@ def train(data: str | Path, arch: str = "local", out: str | Path = "model", epoc
           lr: float = 2e-3, patience: int = 10, seed: int = 0, max_minutes: float | None = None,
           log=print, command: list[str] | None = None, init: str | Path | None = None,
           backbone: str = "heightmap", symmetry: str = "average", teacher: str | Path | None = None,
-          teacher_weight: float = 0.5, drop_points: float = 0.0) -> LearnedContact:
+          teacher_weight: float = 0.5, drop_points: float = 0.0, paper_net: str = "qi") -> LearnedContact:
     """Train, keep the epoch with the best validation F1, tune the threshold on validation, save.
 
     ``init`` starts from a trained model folder's weights (same architecture) to train further; a
@@ -161,6 +162,7 @@ def train(data: str | Path, arch: str = "local", out: str | Path = "model", epoc
     the teacher's probability, ``teacher_weight`` of the latter. Validation always scores the labels.
     ``drop_points`` (height map only): each training patch loses a random share of its points, up to
     this, as if its cloud were sparser; the card's spacing range grows to match.
+    ``paper_net`` (paper model): "qi", Qi et al.'s PointNet segmentation network, or "compact".
     After every epoch the whole training state (weights, optimiser, schedule, random generators,
     best epoch so far) is written to ``out/checkpoint.pt``; a run stopped on the way and started
     again with the same settings goes on from its last whole epoch and ends with the same weights
@@ -174,6 +176,7 @@ def train(data: str | Path, arch: str = "local", out: str | Path = "model", epoc
         raise InputError(f"the share of points to drop must be in [0, 0.9], got {drop_points}")
     data_sha256 = file_sha256(data)
     identity = {"data_sha256": data_sha256, "arch": arch, "backbone": backbone, "symmetry": symmetry,
+                "paper_net": paper_net,
                 "epochs": epochs, "batch": batch, "lr": lr, "patience": patience, "seed": seed,
                 "init": str(init) if init is not None else None, "teacher": str(teacher) if teacher is not None else None,
                 "teacher_weight": teacher_weight, "drop_points": drop_points}
@@ -182,7 +185,7 @@ def train(data: str | Path, arch: str = "local", out: str | Path = "model", epoc
     torch.manual_seed(seed)
     rng = np.random.default_rng(seed)
     generator = torch.Generator().manual_seed(seed)
-    config = NetConfig(arch=arch, backbone=backbone, symmetry=symmetry)
+    config = NetConfig(arch=arch, backbone=backbone, symmetry=symmetry, paper_net=paper_net)
     net = build_net(config, seed)  # refuses an unknown architecture before the data is read
     if drop_points and not config.heightmap:
         raise InputError("--drop-points is for height-map local models (--arch local --backbone heightmap)")
@@ -252,13 +255,15 @@ def train(data: str | Path, arch: str = "local", out: str | Path = "model", epoc
                 share = torch.rand(len(m), 1, generator=generator) * drop_points
                 m = m & (torch.rand(m.shape, generator=generator) >= share)
             loss = (loss_fn(net(x, m), y) * m).sum() / m.sum()
+            if isinstance(net, PaperPointNet):
+                loss = loss + net.regularisation()
             optimiser.zero_grad()
             loss.backward()
             optimiser.step()
             total += float(loss.detach()) * len(idx)
         schedule.step()
         net.eval()
-        scores = _scores(net, x_val, m_val)
+        scores = _scores(net, x_val, m_val, config.predict_batch)
         val = contact_metrics((scores >= 0.5)[m_val].numpy()[None], y_val[m_val].numpy().astype(bool)[None])
         history.append({"epoch": epoch, "loss": total / len(order), "val_f1": val["f1"]})
         log(f"epoch {epoch:3d}  loss {total / len(order):.4f}  val F1 {val['f1']:.4f}  IoU {val['iou']:.4f}  "
@@ -279,7 +284,7 @@ def train(data: str | Path, arch: str = "local", out: str | Path = "model", epoc
             "generator": generator.get_state(), "torch_rng": torch.get_rng_state(), "resumes": json.dumps(resumes)})
     net.load_state_dict(best[1])
     net.eval()
-    scores = _scores(net, x_val, m_val)[m_val].numpy()
+    scores = _scores(net, x_val, m_val, config.predict_batch)[m_val].numpy()
     truth = y_val[m_val].numpy().astype(bool)
     thresholds = np.linspace(0.2, 0.8, 25)
     f1s = [contact_metrics((scores >= t)[None], truth[None])["f1"] for t in thresholds]
