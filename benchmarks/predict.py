@@ -4,7 +4,8 @@ Usage: python benchmarks/predict.py [--maps 512] [--repeats 3] [--model default]
 
 The nets run in one process on the same candidates (random points and yaws on the built-in bowl):
 the local model (``--model``), untrained nets of the local model's other shapes (the height map with
-either symmetry, the PointNet backbone it had before the height map) and the paper's PointNet. Each
+either symmetry, the PointNet backbone it had before the height map), the paper's PointNet (Qi et
+al.'s segmentation network) and the compact PointNet that stood for it until 2026-12-25. Each
 net is timed at every batch size (maps per forward pass) and compared at its fastest, the way
 ``predict`` runs it by default (``NetConfig.predict_batch``); the figure is the median over repeats,
 and the ratios are what to compare.
@@ -52,6 +53,7 @@ def main():
     for name, config in (("heightmap-average", NetConfig(symmetry="average")),
                          ("heightmap-canonical", NetConfig(symmetry="canonical")),
                          ("local-pointnet", NetConfig(arch="local", backbone="pointnet")),
+                         ("paper-compact", NetConfig(arch="paper", paper_net="compact")),
                          ("paper", NetConfig(arch="paper"))):
         models[name] = LearnedContact(build_net(config), config)
     print(f"# predict benchmark: built-in bowl, {len(cloud)} points, {args.maps} maps, "

@@ -17,6 +17,7 @@ from sponge.model.evaluate import evaluate, yaw_after_transform
 from sponge.model.heightmap import (_conv, bilinear_upsample, canonical_mirror, conv_of_concatenated, patch_batch,
                                     patch_tree)
 from sponge.model.nets import LearnedContact, NetConfig, build_net, load_model
+from sponge.model.paper_pointnet import PaperPointNet
 from sponge.model.rigid import RigidFootprint
 from sponge.model.train import CHECKPOINT, cloud_spacing, contact_kept_subsample, mirrored, train
 from sponge.perception.camera import PointCloud
@@ -123,6 +124,59 @@ def test_maps_do_not_depend_on_how_many_are_predicted_at_once(bowl_cloud, config
     assert np.abs(default - alone).max() < 1e-6
     assert np.abs(model.predict(bowl_cloud, indices, yaws, batch=5) - alone).max() < 1e-6
     assert alone[alone > 0].std() > 1e-4  # untrained, yet the maps vary more than the tolerance
+
+
+def _trained_paper_net(steps=3):
+    """Qi et al.'s network after a few training steps on random clouds: batch norms with statistics."""
+    torch.manual_seed(0)
+    net = build_net(NetConfig(arch="paper"))
+    optimiser = torch.optim.Adam(net.parameters(), lr=1e-2)
+    for _ in range(steps):
+        x = torch.randn(4, 256, 8) * 2 + 0.5
+        loss = F.binary_cross_entropy_with_logits(net(x, torch.ones(4, 256, dtype=torch.bool)), (x[..., 0] > 0).float())
+        optimiser.zero_grad()
+        (loss + net.regularisation()).backward()
+        optimiser.step()
+    return net.eval()
+
+
+def test_the_paper_net_is_qi_et_al_s_segmentation_network():
+    net = build_net(NetConfig(arch="paper"))
+    assert isinstance(net, PaperPointNet)
+    widths = [unit[0].out_features for unit in net.mlp2]
+    assert widths == [64, 128, 1024] and net.seg_global.in_features == 1024  # the 1024-d global feature
+    assert [unit[0].out_features for unit in net.seg] == [256, 128] and net.seg_point.out_features == 512
+    x, mask = torch.randn(2, 100, 8), torch.ones(2, 100, dtype=torch.bool)
+    net.eval()
+    with torch.no_grad():  # both transforms start as the identity
+        assert torch.equal(net.input_transform(x, mask), torch.eye(3).expand(2, 3, 3))
+    trained = _trained_paper_net()
+    with torch.no_grad():
+        turn = trained.input_transform(x, mask)
+    assert not torch.allclose(turn, torch.eye(3).expand(2, 3, 3), atol=1e-3)  # it learns a transform
+    trained.train()
+    trained(x, mask)
+    assert trained.regularisation() > 0  # and is pulled towards orthogonal
+
+
+def test_the_paper_net_folds_its_batch_norms_and_ignores_padding():
+    net = _trained_paper_net()
+    model = LearnedContact(net, NetConfig(arch="paper"), bf16=False)
+    x = torch.randn(3, 300, 8) * 2 + 0.5
+    mask = torch.ones(3, 300, dtype=torch.bool)
+    mask[1, 200:] = False
+    with torch.no_grad():
+        plain, folded = net(x, mask), model.inference_net(x, mask)
+        alone = net(x[1:2, :200], mask[1:2, :200])
+    assert not any(isinstance(m, torch.nn.BatchNorm1d) for m in model.inference_net.modules())
+    assert torch.allclose(plain, folded, atol=1e-4) and plain.std() > 0.01
+    assert torch.allclose(plain[1, :200], alone[0], atol=1e-5)  # padded points change nothing
+    # In training too: the batch statistics are the valid points'.
+    net.train()
+    with torch.no_grad():
+        padded = net(x[:2], mask[:2])[1, :200]
+        x[1, 200:] = 1e3
+        assert torch.allclose(net(x[:2], mask[:2])[1, :200], padded, atol=1e-5)
 
 
 def test_batches_side_by_side_give_the_maps_of_one_batch_at_a_time(bowl_cloud):

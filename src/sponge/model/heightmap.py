@@ -190,10 +190,14 @@ def bilinear_upsample(x: torch.Tensor, size: int) -> torch.Tensor:
 
 
 def fuse_batch_norms(net: nn.Module) -> nn.Module:
-    """``net`` with each batch norm folded into its convolution and ReLUs in place: same outputs, for inference only."""
+    """``net`` with each (convolution or linear, batch norm, ReLU) block's norm folded into the layer
+    before it and ReLUs in place: same outputs, for inference only."""
     for module in net.modules():
         if isinstance(module, nn.Sequential) and len(module) == 3 and isinstance(module[1], nn.BatchNorm2d):
             module[0] = nn.utils.fuse_conv_bn_eval(module[0], module[1])
+            module[1] = nn.Identity()
+        elif isinstance(module, nn.Sequential) and len(module) == 3 and isinstance(module[1], nn.BatchNorm1d):
+            module[0] = nn.utils.fuse_linear_bn_eval(module[0], module[1])
             module[1] = nn.Identity()
         if isinstance(module, nn.ReLU):
             module.inplace = True

@@ -18,6 +18,8 @@ from __future__ import annotations
 import torch
 from torch import nn
 
+from sponge.model.heightmap import fuse_batch_norms
+
 FEATURE_TRANSFORM_WEIGHT = 0.001
 
 
@@ -117,10 +119,7 @@ class PaperPointNet(nn.Module):
 
     def fold_batch_norms(self) -> "PaperPointNet":
         """This net with every batch norm folded into the linear layer before it (inference only)."""
-        for module in self.modules():
-            if isinstance(module, nn.Sequential) and len(module) == 3 and isinstance(module[1], nn.BatchNorm1d):
-                module[0] = nn.utils.fuse_linear_bn_eval(module[0], module[1])
-                module[1] = nn.Identity()
+        fuse_batch_norms(self)
         # seg_point + seg_global feed one norm: scale both, the shift goes into seg_point's bias.
         norm = self.seg_norm
         if isinstance(norm, nn.BatchNorm1d):

@@ -212,7 +212,8 @@ def train(data: str | Path, arch: str = "local", out: str | Path = "model", epoc
         require_sponge(tutor, size, "the --teacher model", "give a --teacher model of this sponge")
     x_train, y_train, m_train = _arrays(dataset, "train", config)
     x_val, y_val, m_val = _arrays(dataset, "val", config)
-    log(f"train {arch} ({config.backbone if arch == 'local' else 'pointnet'}): {len(x_train)} training and "
+    net_name = config.backbone if arch == "local" else f"{config.paper_net} pointnet"
+    log(f"train {arch} ({net_name}): {len(x_train)} training and "
         f"{len(x_val)} validation presses, {x_train.shape[1]} points each, "
         f"positives {float(y_train[m_train].mean()):.3f}")
     if tutor is not None:
