@@ -1,12 +1,12 @@
 #!/usr/bin/env bash
 # Trains the bundled local model (height-map U-Net, on the largest dataset contact_v5) and the paper
-# baseline (on the reference dataset contact_v1),
-# as recorded in src/sponge/model/weights/local/card.json and BENCHMARKS.md.
+# baseline (Qi et al.'s PointNet, on the same data; kept in data/candidates/paper_qi_v5),
+# as recorded in src/sponge/model/weights/local/card.json, the candidates' cards and BENCHMARKS.md.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 mkdir -p out/models
 .venv/bin/sponge train --data data/contact_v5.h5 --arch local --backbone heightmap --out out/models/hm_v5 \
   --epochs 36 --max-minutes 40 > out/models/hm_v5.log 2>&1
 cp out/models/hm_v5/model.pt out/models/hm_v5/card.json src/sponge/model/weights/local/
-.venv/bin/sponge train --data data/contact_v1.h5 --arch paper --out out/models/paper \
-  --epochs 80 --max-minutes "${PAPER_MINUTES:-14}" > out/models/paper.log 2>&1
+.venv/bin/sponge train --data data/contact_v5.h5 --arch paper --out out/models/paper_qi_v5 \
+  --epochs 12 --max-minutes "${PAPER_MINUTES:-100}" > out/models/paper_qi_v5.log 2>&1

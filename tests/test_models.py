@@ -322,7 +322,7 @@ def test_a_stopped_training_resumes_to_the_weights_of_one_never_stopped(tiny_dat
         train(tiny_dataset, arch=arch, out=tmp_path / "cut", epochs=4, log=stop_in_epoch_3)
     assert (tmp_path / "cut" / CHECKPOINT).is_file() and not (tmp_path / "cut" / "model.pt").exists()
     with pytest.raises(InputError, match=r"other settings \(lr, seed\)"):
-        train(tiny_dataset, arch=arch, out=tmp_path / "cut", epochs=4, lr=1e-3, seed=1, log=lambda text: None)
+        train(tiny_dataset, arch=arch, out=tmp_path / "cut", epochs=4, lr=5e-4, seed=1, log=lambda text: None)
     logs = []
     resumed = train(tiny_dataset, arch=arch, out=tmp_path / "cut", epochs=4, log=logs.append)
     assert logs[0].startswith("train") and logs[1].startswith(f"resuming from {tmp_path / 'cut' / CHECKPOINT} "

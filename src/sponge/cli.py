@@ -229,7 +229,8 @@ def cmd_train(args) -> int:
         raise SpongeError("--epochs and --batch must be at least 1")
     if args.patience < 1:
         raise SpongeError(f"--patience must be at least 1 epoch, got {args.patience}")
-    _positive(args.lr, "--lr (learning rate)", "e.g. 2e-3")
+    if args.lr is not None:
+        _positive(args.lr, "--lr (learning rate)", "e.g. 2e-3")
     if args.max_minutes is not None:
         _positive(args.max_minutes, "--max-minutes", "minutes")
     _seed(args.seed)
@@ -810,7 +811,8 @@ def build_parser() -> argparse.ArgumentParser:
                                             "there (its checkpoint.pt) is resumed when started again")
     t.add_argument("--epochs", type=int, default=60)
     t.add_argument("--batch", type=int, default=32)
-    t.add_argument("--lr", type=float, default=2e-3)
+    t.add_argument("--lr", type=float, help="Adam's learning rate (default 2e-3; 1e-3 for --arch paper "
+                                            "with the qi net, as Qi et al.)")
     t.add_argument("--patience", type=int, default=10, help="early stopping patience in epochs")
     t.add_argument("--seed", type=int, default=0)
     t.add_argument("--max-minutes", type=float, help="stop training after this long")

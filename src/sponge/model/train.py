@@ -149,8 +149,14 @@ def read_checkpoint(path: Path, identity: dict) -> dict | None:
     return state
 
 
+def default_learning_rate(arch: str, paper_net: str = "qi") -> float:
+    """Adam's first learning rate: 2e-3, or Qi et al.'s 1e-3 for their PointNet, which at 2e-3 stayed
+    at the all-negative prior for two epochs of ``contact_v5`` (its loss above the labels' entropy)."""
+    return 1e-3 if arch == "paper" and paper_net == "qi" else 2e-3
+
+
 def train(data: str | Path, arch: str = "local", out: str | Path = "model", epochs: int = 60, batch: int = 32,
-          lr: float = 2e-3, patience: int = 10, seed: int = 0, max_minutes: float | None = None,
+          lr: float | None = None, patience: int = 10, seed: int = 0, max_minutes: float | None = None,
           log=print, command: list[str] | None = None, init: str | Path | None = None,
           backbone: str = "heightmap", symmetry: str = "average", teacher: str | Path | None = None,
           teacher_weight: float = 0.5, drop_points: float = 0.0, paper_net: str = "qi") -> LearnedContact:
@@ -163,6 +169,7 @@ def train(data: str | Path, arch: str = "local", out: str | Path = "model", epoc
     ``drop_points`` (height map only): each training patch loses a random share of its points, up to
     this, as if its cloud were sparser; the card's spacing range grows to match.
     ``paper_net`` (paper model): "qi", Qi et al.'s PointNet segmentation network, or "compact".
+    ``lr`` defaults to ``default_learning_rate``.
     After every epoch the whole training state (weights, optimiser, schedule, random generators,
     best epoch so far) is written to ``out/checkpoint.pt``; a run stopped on the way and started
     again with the same settings goes on from its last whole epoch and ends with the same weights
@@ -174,6 +181,7 @@ def train(data: str | Path, arch: str = "local", out: str | Path = "model", epoc
         raise InputError(f"the teacher's weight must be in [0, 1], got {teacher_weight}")
     if not 0.0 <= drop_points <= 0.9:
         raise InputError(f"the share of points to drop must be in [0, 0.9], got {drop_points}")
+    lr = default_learning_rate(arch, paper_net) if lr is None else lr
     data_sha256 = file_sha256(data)
     identity = {"data_sha256": data_sha256, "arch": arch, "backbone": backbone, "symmetry": symmetry,
                 "paper_net": paper_net,
