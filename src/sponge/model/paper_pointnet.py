@@ -1,13 +1,15 @@
 """The PointNet segmentation network of Qi et al. (CVPR 2017), which the SPONGE paper's model is.
 
-Its layers as in the PointNet paper's segmentation network (its Fig. 2): an input transform (a
-T-Net: shared MLP 64-128-1024, max-pool, 512-256, a 3 x 3 matrix applied to the points' xyz), a
-shared MLP 64-64, a feature transform (the same T-Net giving a 64 x 64 matrix), a shared MLP
-64-128-1024 and a max-pool to the cloud's 1024-d global feature, then per point its 64-d feature
-beside the global one through a shared MLP 512-256-128 and one logit. Batch norm after every layer
-but the last, and the feature transform kept near orthogonal by 0.001 ||I - A A^T||^2 in the loss,
-as there. The extra input channels (normal, contact sin/cos) pass the input transform unchanged, as
-in common implementations with normals (e.g. Pointnet_Pointnet2_pytorch).
+Its layers as in the PointNet paper's segmentation network (its Fig. 2) and in the common PyTorch
+implementation of it (pointnet.pytorch's ``PointNetDenseCls`` with the feature transform): an input
+transform (a T-Net: shared MLP 64-128-1024, max-pool, 512-256, a 3 x 3 matrix applied to the
+points' xyz), a shared MLP 64-64, a feature transform (the same T-Net giving a 64 x 64 matrix), a
+shared MLP 64-128-1024 and a max-pool to the cloud's 1024-d global feature, then per point its 64-d
+feature beside the global one through a shared MLP 512-256-128 and one logit (the figure draws one
+more 128-wide layer before the scores). Batch norm after every layer but the last, and the feature
+transform kept near orthogonal by 0.001 ||I - A A^T||^2 in the loss, as there. The extra input
+channels (normal, contact sin/cos) enter the input transform's T-Net and pass the 3 x 3 matrix
+unchanged, as in implementations with normals (Pointnet_Pointnet2_pytorch).
 
 For inference the batch norms fold into their linear layers (``fold_batch_norms``), and the
 global part of the first segmentation layer is computed once per cloud, not per point.
