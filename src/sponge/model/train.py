@@ -184,7 +184,7 @@ def train(data: str | Path, arch: str = "local", out: str | Path = "model", epoc
     lr = default_learning_rate(arch, paper_net) if lr is None else lr
     data_sha256 = file_sha256(data)
     identity = {"data_sha256": data_sha256, "arch": arch, "backbone": backbone, "symmetry": symmetry,
-                "paper_net": paper_net,
+                **({"paper_net": paper_net} if arch == "paper" else {}),  # local runs' checkpoints as before
                 "epochs": epochs, "batch": batch, "lr": lr, "patience": patience, "seed": seed,
                 "init": str(init) if init is not None else None, "teacher": str(teacher) if teacher is not None else None,
                 "teacher_weight": teacher_weight, "drop_points": drop_points}
