@@ -140,9 +140,7 @@ class NetConfig:
         """
         if self.heightmap:
             return 32
-        if self.arch == "paper":
-            return 1 if self.paper_net == "qi" else 2
-        return 8
+        return 8 if self.arch == "local" else 2
 
     @property
     def in_dim(self) -> int:
