@@ -281,9 +281,12 @@ class HeightmapNet(nn.Module):
         else:
             turned = grid.flip(2, 3) * grid.new_tensor(TURN_SIGN)[:, None, None]
             maps = self.unet(torch.cat([grid, turned]))
-            where = torch.cat([where, -where]).to(maps.dtype)
-            both = F.grid_sample(maps, where, mode="bilinear", align_corners=True).squeeze(-1).transpose(1, 2)
-            sampled = 0.5 * (both[:b] + both[b:])[scored]
+            # What the turned map says at a point's place -x, -y is what the map turned back says at
+            # x, y (the grid is symmetric about its centre cell), and bilinear sampling is linear: one
+            # sampling of the two maps' mean, half the work of sampling both.
+            maps = 0.5 * (maps[:b] + maps[b:].flip(2, 3))
+            sampled = F.grid_sample(maps, where.to(maps.dtype), mode="bilinear", align_corners=True)
+            sampled = sampled.squeeze(-1).transpose(1, 2)[scored]
         picked = features[scored]
         z = picked[:, 2:3] / HEIGHT_SCALE
         odd = torch.stack([picked[:, 0] / self.half_width, picked[:, 1] / self.half_width, picked[:, 3], picked[:, 4]],
