@@ -8,7 +8,8 @@ either symmetry, the PointNet backbone it had before the height map), the paper'
 al.'s segmentation network) and the compact PointNet that stood for it until 2026-12-25. Each
 net is timed at every batch size (maps per forward pass) and compared at its fastest, the way
 ``predict`` runs it by default (``NetConfig.predict_batch``); the figure is the median over repeats,
-and the ratios are what to compare.
+and the ratios are what to compare. Each repeat is a round that times every net at every batch
+once, so that the shared host's changing load falls on all nets alike.
 """
 
 from __future__ import annotations
@@ -34,6 +35,25 @@ def maps_per_second(model, cloud, indices, yaws, repeats, **batch):
         model.predict(cloud, indices, yaws, **batch)
         times.append(time.perf_counter() - began)
     return len(indices) / statistics.median(times)
+
+
+def interleaved_rates(models, cloud, indices, yaws, repeats, batches):
+    """{(name, batch): maps/s}, median over ``repeats`` rounds; each round times every net at every batch once.
+
+    Round by round rather than net by net, so that a change of the shared host's load over the run
+    (minutes) falls on every net alike instead of on whichever was being timed.
+    """
+    times = {(name, b): [] for name in models for b in batches}
+    for name, model in models.items():
+        for b in batches:
+            model.predict(cloud, indices[:8], yaws[:8], batch=b)  # warm up
+    for _ in range(repeats):
+        for name, model in models.items():
+            for b in batches:
+                began = time.perf_counter()
+                model.predict(cloud, indices, yaws, batch=b)
+                times[name, b].append(time.perf_counter() - began)
+    return {key: len(indices) / statistics.median(t) for key, t in times.items()}
 
 
 def main():
@@ -62,9 +82,11 @@ def main():
     rates = {}
     precisions = ("fp32", "bf16") if native_bf16() else ("fp32",)  # emulated bfloat16 is slow and never used
     for precision in precisions:
-        for name, model in models.items():
+        for model in models.values():
             model.bf16 = precision == "bf16"
-            by_batch = {b: maps_per_second(model, cloud, indices, yaws, args.repeats, batch=b) for b in batches}
+        by_key = interleaved_rates(models, cloud, indices, yaws, args.repeats, batches)
+        for name, model in models.items():
+            by_batch = {b: by_key[name, b] for b in batches}
             best = max(by_batch, key=by_batch.get)
             rates[name, precision] = by_batch[best]
             print(f"{name} {precision}: {by_batch[best]:.0f} maps/s at batch {best} (default "
