@@ -14,8 +14,8 @@ from sponge.data.jobs import TRAIN, parse_dish_spec
 from sponge.exceptions import InputError
 from sponge.model.base import contact_metrics
 from sponge.model.evaluate import evaluate, yaw_after_transform
-from sponge.model.heightmap import (_conv, bilinear_upsample, canonical_mirror, conv_of_concatenated, patch_batch,
-                                    patch_tree)
+from sponge.model.heightmap import (HEIGHT_SCALE, TURN_SIGN, _conv, bilinear_upsample, canonical_mirror,
+                                    conv_of_concatenated, patch_batch, patch_tree)
 from sponge.model.nets import LearnedContact, NetConfig, build_net, load_model
 from sponge.model.paper_pointnet import PaperPointNet
 from sponge.model.rigid import RigidFootprint
@@ -258,6 +258,34 @@ def test_canonical_height_map_sees_every_mirror_image_of_a_patch_alike(bowl_clou
         assert (average.net(mirrored_x, mask) - average.net(feats, mask)).abs().max() > 1e-3
     moments = (canonical_mirror(mirrored_x, mask)[..., :2] * (feats[..., 2] * mask)[..., None]).sum(1)
     assert (moments >= 0).all()
+
+
+def test_one_sampling_of_the_mean_map_is_the_mean_of_sampling_both_maps(bowl_cloud):
+    # The forward pass samples the mean of the patch's map and the half-turned patch's map turned back,
+    # once; by the definition each point averages the two maps sampled at its place and the turned place.
+    rng = np.random.default_rng(9)
+    indices, yaws = rng.integers(0, len(bowl_cloud), 8), rng.uniform(-1.5, 1.5, 8)
+    net = _random_model("local").net
+    feats, mask, _ = patch_batch(bowl_cloud.points, bowl_cloud.normals, indices, yaws, net.half_width)
+    feats, mask = torch.from_numpy(feats), torch.from_numpy(mask)
+    with torch.no_grad():
+        logits = net(feats, mask)
+        grid, top = net.rasterise(feats, mask)
+        turned = grid.flip(2, 3) * grid.new_tensor(TURN_SIGN)[:, None, None]
+        maps = net.unet(torch.cat([grid, turned]))
+        where = (feats[..., :2] / (net.cell * (net.grid // 2)))[:, :, None, :]
+        both = F.grid_sample(maps, torch.cat([where, -where]), mode="bilinear", align_corners=True)
+        both = both.squeeze(-1).transpose(1, 2)
+        scored = mask & (feats[..., 6] > 0.5)
+        sampled = 0.5 * (both[:8] + both[8:])[scored]
+        picked = feats[scored]
+        z = picked[:, 2:3] / HEIGHT_SCALE
+        odd = torch.stack([picked[:, 0] / net.half_width, picked[:, 1] / net.half_width, picked[:, 3], picked[:, 4]], -1)
+        i, j = torch.triu_indices(4, 4)
+        point = torch.cat([z, picked[:, 5:6], top[scored][:, None] - z, odd[:, i] * odd[:, j]], dim=1)
+        expected = net.head(torch.cat([sampled, point], dim=1)).squeeze(-1)
+    assert scored.sum() > 1000 and (both[:8] - both[8:])[scored].abs().max() > 1e-2  # the two maps differ
+    assert torch.allclose(logits[scored], expected, atol=1e-5) and (logits[~scored] == -30).all()
 
 
 @pytest.fixture(scope="module")
