@@ -276,8 +276,6 @@ class HeightmapNet(nn.Module):
         scored = mask & (features[..., 6] > 0.5)
         if self.symmetry == "canonical":
             maps = self.unet(grid)
-            sampled = F.grid_sample(maps, where.to(maps.dtype), mode="bilinear", align_corners=True)
-            sampled = sampled.squeeze(-1).transpose(1, 2)[scored]
         else:
             turned = grid.flip(2, 3) * grid.new_tensor(TURN_SIGN)[:, None, None]
             maps = self.unet(torch.cat([grid, turned]))
@@ -285,8 +283,8 @@ class HeightmapNet(nn.Module):
             # x, y (the grid is symmetric about its centre cell), and bilinear sampling is linear: one
             # sampling of the two maps' mean, half the work of sampling both.
             maps = 0.5 * (maps[:b] + maps[b:].flip(2, 3))
-            sampled = F.grid_sample(maps, where.to(maps.dtype), mode="bilinear", align_corners=True)
-            sampled = sampled.squeeze(-1).transpose(1, 2)[scored]
+        sampled = F.grid_sample(maps, where.to(maps.dtype), mode="bilinear", align_corners=True)
+        sampled = sampled.squeeze(-1).transpose(1, 2)[scored]
         picked = features[scored]
         z = picked[:, 2:3] / HEIGHT_SCALE
         odd = torch.stack([picked[:, 0] / self.half_width, picked[:, 1] / self.half_width, picked[:, 3], picked[:, 4]],
