@@ -5,12 +5,13 @@ Usage: python benchmarks/plan.py [--dishes bowl,plate,pan,square] [--up-axis z] 
                                  [--cover-search N]
 
 Every planner gets the same model and cloud (2048 points) and the ILP/greedy planners the same
-candidates. Plan time includes inference. Ratios (ilp / paper, greedy / paper) are what to compare on
-a noisy machine; times are medians over --repeats. Where no candidate set reaches the target, every
-reachable point is planned instead (target "max" in the table). ``--strokes`` adds the ILP plan for
-sliding between presses (``ilp+strokes``: the ILP plan pruned by the slides' predicted wipe), whose
-time includes predicting the strokes. ``--cover-search N``: the ILP plans with N steps of the search
-for a smaller cover (``sponge plan --cover-search``).
+candidates. Plan time includes inference. Ratios (ilp / paper, greedy / paper) are what to compare
+on a noisy machine; times are medians over --repeats, planned in rounds (every planner once a
+round). Where no candidate set reaches the target, every reachable point is planned instead (target
+"max" in the table). ``--strokes`` adds the ILP plan for sliding between presses (``ilp+strokes``:
+the ILP plan pruned by the slides' predicted wipe), whose time includes predicting the strokes.
+``--cover-search N``: the ILP plans with N steps of the search for a smaller cover (``sponge plan
+--cover-search``).
 """
 
 from __future__ import annotations
@@ -56,18 +57,25 @@ def main():
     print(f"{'dish':10s} {'planner':11s} {'target':>6s} {'waypoints':>9s} {'bound':>5s} {'covered':>8s} {'path m':>7s} {'time s':>7s}")
     for dish in dishes:
         cloud = at_density(look(dish).cloud, 2048, model.spacing_range)  # as `sponge plan` sees it
-        results = {}
+        settings_of = {}
         for name in planners:
             planner = name.removesuffix("+strokes")
             settings = PlanSettings(planner=planner, target=target, confidence=args.confidence,
                                     strokes=name.endswith("+strokes"), cover_search=args.cover_search)
-            try:
+            try:  # also the warm-up
                 plan_coverage(cloud, model, settings, sponge=model.sponge)
             except InputError:  # out of reach on this dish: every reachable point, as the benchmark does
                 settings = dataclasses.replace(settings, target=None)
-            plans = [plan_coverage(cloud, model, settings, sponge=model.sponge) for _ in range(args.repeats)]
-            plan = plans[0]
-            time_s = statistics.median(p.timings["total"] for p in plans)
+            settings_of[name] = settings
+        # In rounds, every planner once a round, so that the host's changing load falls on all alike.
+        plans = {name: [] for name in planners}
+        for _ in range(args.repeats):
+            for name in planners:
+                plans[name].append(plan_coverage(cloud, model, settings_of[name], sponge=model.sponge))
+        results = {}
+        for name in planners:
+            plan, settings = plans[name][0], settings_of[name]
+            time_s = statistics.median(p.timings["total"] for p in plans[name])
             results[name] = dict(dish=dish.name, planner=name, target="max" if settings.target is None else target, waypoints=len(plan), lower_bound=plan.lower_bound,
                                  predicted_coverage=round(plan.coverage, 4), path_length_m=round(plan.path_length, 3),
                                  plan_time_s=round(time_s, 2), candidates=plan.candidates)
