@@ -8,5 +8,9 @@ mkdir -p out/models
 .venv/bin/sponge train --data data/contact_v5.h5 --arch local --backbone heightmap --out out/models/hm_v5 \
   --epochs 36 --max-minutes 40 > out/models/hm_v5.log 2>&1
 cp out/models/hm_v5/model.pt out/models/hm_v5/card.json src/sponge/model/weights/local/
-.venv/bin/sponge train --data data/contact_v5.h5 --arch paper --out out/models/paper_qi_v5 \
-  --epochs 12 --max-minutes "${PAPER_MINUTES:-100}" > out/models/paper_qi_v5.log 2>&1
+# The paper baseline in two runs: 12 epochs at Qi et al.'s 1e-3, then 8 more from those weights at
+# 1e-4 (a restart at 5e-4 raised the training loss for three epochs; BENCHMARKS.md).
+.venv/bin/sponge train --data data/contact_v5.h5 --arch paper --out out/models/paper_qi_v5_12 \
+  --epochs 12 --max-minutes "${PAPER_MINUTES:-100}" > out/models/paper_qi_v5_12.log 2>&1
+.venv/bin/sponge train --data data/contact_v5.h5 --arch paper --init out/models/paper_qi_v5_12 \
+  --out out/models/paper_qi_v5 --epochs 8 --lr 1e-4 --max-minutes 62 > out/models/paper_qi_v5.log 2>&1
