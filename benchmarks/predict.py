@@ -27,12 +27,13 @@ from sponge.model.rigid import RigidFootprint
 from sponge.perception.camera import capture
 
 
-def maps_per_second(model, cloud, indices, yaws, repeats, **batch):
-    model.predict(cloud, indices[:8], yaws[:8], **batch)  # warm up
+def maps_per_second(model, cloud, indices, yaws, repeats):
+    """Maps per second of a model without batches (the rigid footprint), median over ``repeats``."""
+    model.predict(cloud, indices[:8], yaws[:8])  # warm up
     times = []
     for _ in range(repeats):
         began = time.perf_counter()
-        model.predict(cloud, indices, yaws, **batch)
+        model.predict(cloud, indices, yaws)
         times.append(time.perf_counter() - began)
     return len(indices) / statistics.median(times)
 
