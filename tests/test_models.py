@@ -404,14 +404,15 @@ def test_distillation_targets_are_the_teachers_maps_of_each_training_press(tiny_
     from sponge.model.train import _arrays, distillation_targets, load_teacher
 
     config = NetConfig(symmetry="canonical")
-    LearnedContact(build_net(NetConfig(), seed=3), NetConfig()).save(tmp_path / "teacher", {})
+    LearnedContact(build_net(config, seed=3), config).save(tmp_path / "teacher", {})
     teacher = load_teacher(tmp_path / "teacher", config)
     dataset = dataset_file.load(tiny_dataset)
     x, y, m = _arrays(dataset, "train", config)
-    soft = distillation_targets(teacher, x, m, y, 1.0)
-    assert torch.equal(distillation_targets(teacher, x, m, y, 0.0), y)
-    assert torch.allclose(distillation_targets(teacher, x, m, y, 0.25), 0.75 * y + 0.25 * soft)
-    # Row by row, the targets are what the teacher predicts through the contact-model interface.
+    soft = distillation_targets([teacher], x, m, y, 1.0)
+    assert torch.equal(distillation_targets([teacher], x, m, y, 0.0), y)
+    assert torch.allclose(distillation_targets([teacher], x, m, y, 0.25), 0.75 * y + 0.25 * soft)
+    # Row by row, the targets are what the teacher predicts through the contact-model interface (a
+    # canonical teacher is mirror invariant, so its mirror view changes nothing).
     dish = next(iter(dataset.dishes.values()))
     cloud = PointCloud(dish.points, dish.normals, dish.camera_position, dish.point_area)
     rows = np.flatnonzero(dish.presses["converged"] & (dish.presses["split"] == TRAIN))
@@ -425,6 +426,23 @@ def test_distillation_targets_are_the_teachers_maps_of_each_training_press(tiny_
     assert soft[m].std() > 0.01  # the teacher's maps vary, so the comparison above could fail
 
 
+def test_distillation_targets_average_the_teachers_and_each_patchs_mirror_image(tiny_dataset, tmp_path):
+    from sponge.model.train import _arrays, _scores, distillation_targets, load_teacher, mirrored_along_x
+
+    config = NetConfig()  # the half-turn average: not mirror invariant by itself
+    for seed in (3, 4):
+        LearnedContact(build_net(config, seed=seed), config).save(tmp_path / f"t{seed}", {})
+    teachers = [load_teacher(tmp_path / f"t{seed}", config) for seed in (3, 4)]
+    x, y, m = _arrays(dataset_file.load(tiny_dataset), "train", config)
+    soft = distillation_targets(teachers, x, m, y, 1.0)
+    views = [_scores(t.inference_net, v, m) for t in teachers for v in (x, mirrored_along_x(x))]
+    assert torch.allclose(soft, torch.stack(views).mean(0) * m, atol=1e-6)
+    # Mirrored training patches get the same targets: the mean covers both views.
+    assert torch.allclose(distillation_targets(teachers, mirrored_along_x(x), m, y, 1.0), soft, atol=1e-6)
+    # ... which one view alone would not (so the two checks above could fail).
+    assert (views[0] - views[1])[m].abs().max() > 1e-3
+
+
 def test_train_cli_distils_a_teacher_and_refuses_one_it_cannot_read(tiny_dataset, tmp_path, capsys):
     LearnedContact(build_net(NetConfig(), seed=3), NetConfig()).save(tmp_path / "teacher", {})
     pointnet = NetConfig(backbone="pointnet")
@@ -432,7 +450,10 @@ def test_train_cli_distils_a_teacher_and_refuses_one_it_cannot_read(tiny_dataset
     base = ["train", "--data", str(tiny_dataset), "--symmetry", "canonical", "--epochs", "1"]
     assert main([*base, "--teacher", str(tmp_path / "teacher"), "--out", str(tmp_path / "m")]) == 0
     card = json.loads((tmp_path / "m" / "card.json").read_text())
-    assert card["teacher"] == str(tmp_path / "teacher") and card["teacher_weight"] == 0.5
+    assert card["teacher"] == [str(tmp_path / "teacher")] and card["teacher_weight"] == 0.5
+    two = [str(tmp_path / "teacher"), str(tmp_path / "teacher")]
+    assert main([*base, "--teacher", *two, "--out", str(tmp_path / "m2")]) == 0
+    assert json.loads((tmp_path / "m2" / "card.json").read_text())["teacher"] == two
     capsys.readouterr()
     for extra, message in ((["--teacher", str(tmp_path / "pointnet")], "is a pointnet model"),
                            (["--teacher", str(tmp_path / "teacher"), "--teacher-weight", "2"], "in [0, 1]"),

@@ -817,10 +817,11 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--seed", type=int, default=0)
     t.add_argument("--max-minutes", type=float, help="stop training after this long")
     t.add_argument("--init", help="start from this trained model folder (same --arch) and train further")
-    t.add_argument("--teacher", help="distil this trained model folder: targets mix each label with its "
-                                     "probability (height-map models of the same grid)")
+    t.add_argument("--teacher", nargs="+", metavar="DIR",
+                   help="distil these trained model folders: targets mix each label with their mean probability "
+                        "over the patch and its mirror image (height-map models of the same grid)")
     t.add_argument("--teacher-weight", type=float, default=0.5,
-                   help="share of the teacher's probability in each target, 0 to 1 (default 0.5)")
+                   help="share of the teachers' probability in each target, 0 to 1 (default 0.5)")
     t.add_argument("--drop-points", type=float, default=0.0,
                    help="height map: drop a random share of each training patch's points, up to this (0 to 0.9), "
                         "to learn clouds sparser than the dataset's")

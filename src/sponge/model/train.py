@@ -94,6 +94,13 @@ def mirrored(x: torch.Tensor, generator: torch.Generator) -> torch.Tensor:
     return x * sign
 
 
+def mirrored_along_x(x: torch.Tensor) -> torch.Tensor:
+    """Every patch mirrored along the sponge's long side (x and the normal's x change sign)."""
+    sign = torch.ones(x.shape[-1], dtype=x.dtype)
+    sign[[0, 3]] = -1.0
+    return x * sign
+
+
 def contact_kept_subsample(x, y, m, count: int, generator: torch.Generator):
     """``count`` random points of each whole-cloud sample, always with its contact point (sin/cos set)."""
     if x.shape[1] <= count:
@@ -119,9 +126,18 @@ def load_teacher(folder: str | Path, config: NetConfig) -> LearnedContact:
     return teacher
 
 
-def distillation_targets(teacher: LearnedContact, x, m, labels, weight: float) -> torch.Tensor:
-    """Per-point targets ``(1 - weight) * label + weight * the teacher's probability`` (0 on padding)."""
-    soft = _scores(teacher.inference_net, x, m) * m
+def distillation_targets(teachers, x, m, labels, weight: float) -> torch.Tensor:
+    """Per-point targets ``(1 - weight) * label + weight * the teachers' probability`` (0 on padding).
+
+    The probability is the mean over the teachers and over each patch and its mirror image along x.
+    The sponge is mirror symmetric; a height map that averages the half turn sees the other two of
+    its four symmetries only through training's random flips, so the mirror view is a second opinion
+    (the bundled model over both views: F1 +0.003, at twice the work that training pays only once).
+    A canonical teacher is mirror invariant: both views give it the same numbers.
+    """
+    mirror = mirrored_along_x(x)
+    soft = sum(_scores(t.inference_net, x, m) + _scores(t.inference_net, mirror, m) for t in teachers)
+    soft = soft / (2 * len(teachers)) * m
     return (1 - weight) * labels + weight * soft
 
 
@@ -158,14 +174,15 @@ def default_learning_rate(arch: str, paper_net: str = "qi") -> float:
 def train(data: str | Path, arch: str = "local", out: str | Path = "model", epochs: int = 60, batch: int = 32,
           lr: float | None = None, patience: int = 10, seed: int = 0, max_minutes: float | None = None,
           log=print, command: list[str] | None = None, init: str | Path | None = None,
-          backbone: str = "heightmap", symmetry: str = "average", teacher: str | Path | None = None,
+          backbone: str = "heightmap", symmetry: str = "average", teacher=None,
           teacher_weight: float = 0.5, drop_points: float = 0.0, paper_net: str = "qi") -> LearnedContact:
     """Train, keep the epoch with the best validation F1, tune the threshold on validation, save.
 
     ``init`` starts from a trained model folder's weights (same architecture) to train further; a
     height-map model may be of another sponge (its weights then start a model for this dataset's).
-    ``teacher`` (a trained model folder) distils it: each training point's target mixes its label with
-    the teacher's probability, ``teacher_weight`` of the latter. Validation always scores the labels.
+    ``teacher`` (a trained model folder, or several) distils it: each training point's target mixes
+    its label with the teachers' probability (``distillation_targets``), ``teacher_weight`` of the
+    latter. Validation always scores the labels.
     ``drop_points`` (height map only): each training patch loses a random share of its points, up to
     this, as if its cloud were sparser; the card's spacing range grows to match.
     ``paper_net`` (paper model): "qi", Qi et al.'s PointNet segmentation network, or "compact".
@@ -181,12 +198,13 @@ def train(data: str | Path, arch: str = "local", out: str | Path = "model", epoc
         raise InputError(f"the teacher's weight must be in [0, 1], got {teacher_weight}")
     if not 0.0 <= drop_points <= 0.9:
         raise InputError(f"the share of points to drop must be in [0, 0.9], got {drop_points}")
+    teachers = [] if teacher is None else [str(teacher)] if isinstance(teacher, (str, Path)) else [str(t) for t in teacher]
     lr = default_learning_rate(arch, paper_net) if lr is None else lr
     data_sha256 = file_sha256(data)
     identity = {"data_sha256": data_sha256, "arch": arch, "backbone": backbone, "symmetry": symmetry,
                 **({"paper_net": paper_net} if arch == "paper" else {}),  # local runs' checkpoints as before
                 "epochs": epochs, "batch": batch, "lr": lr, "patience": patience, "seed": seed,
-                "init": str(init) if init is not None else None, "teacher": str(teacher) if teacher is not None else None,
+                "init": str(init) if init is not None else None, "teacher": teachers or None,
                 "teacher_weight": teacher_weight, "drop_points": drop_points}
     checkpoint_path = Path(out) / CHECKPOINT
     resumed = read_checkpoint(checkpoint_path, identity)  # refuses another run's before any work
@@ -215,8 +233,8 @@ def train(data: str | Path, arch: str = "local", out: str | Path = "model", epoc
             net.load_state_dict(start.net.state_dict())
     elif (fitted := config.for_sponge(size)) != config:  # a patch and reach that fit this dataset's sponge
         config, net = fitted, build_net(fitted, seed)
-    tutor = load_teacher(teacher, config) if teacher is not None else None
-    if tutor is not None:
+    tutors = [load_teacher(folder, config) for folder in teachers]
+    for tutor in tutors:
         require_sponge(tutor, size, "the --teacher model", "give a --teacher model of this sponge")
     x_train, y_train, m_train = _arrays(dataset, "train", config)
     x_val, y_val, m_val = _arrays(dataset, "val", config)
@@ -224,9 +242,10 @@ def train(data: str | Path, arch: str = "local", out: str | Path = "model", epoc
     log(f"train {arch} ({net_name}): {len(x_train)} training and "
         f"{len(x_val)} validation presses, {x_train.shape[1]} points each, "
         f"positives {float(y_train[m_train].mean()):.3f}")
-    if tutor is not None:
-        y_train = distillation_targets(tutor, x_train, m_train, y_train, teacher_weight)
-        log(f"targets: {1 - teacher_weight:g} x label + {teacher_weight:g} x the probability of {teacher}")
+    if tutors:
+        y_train = distillation_targets(tutors, x_train, m_train, y_train, teacher_weight)
+        log(f"targets: {1 - teacher_weight:g} x label + {teacher_weight:g} x the mean probability of "
+            f"{', '.join(teachers)} over each patch and its mirror image")
     optimiser = torch.optim.Adam(net.parameters(), lr=lr)
     schedule = torch.optim.lr_scheduler.CosineAnnealingLR(optimiser, T_max=epochs, eta_min=lr / 20)
     loss_fn = torch.nn.BCEWithLogitsLoss(reduction="none")
@@ -321,8 +340,8 @@ def train(data: str | Path, arch: str = "local", out: str | Path = "model", epoc
         "command": command or [],
         "init": str(init) if init is not None else None,
         "resumed_after_epochs": resumes,
-        "teacher": str(teacher) if teacher is not None else None,
-        "teacher_weight": teacher_weight if teacher is not None else None,
+        "teacher": teachers or None,
+        "teacher_weight": teacher_weight if teachers else None,
         "settings": {"epochs": epochs, "batch": batch, "lr": lr, "patience": patience, "max_minutes": max_minutes,
                      "train_points": TRAIN_POINTS, "drop_points": drop_points},
     }
