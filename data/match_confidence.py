@@ -30,10 +30,31 @@ CONFIDENCE = 0.9  # the goal benchmark's --confidence
 
 @torch.no_grad()
 def scored_logits(model, x, m):
-    """Logits of the points within the sponge's reach, and which of them it touched."""
+    """Logits of the points within the sponge's reach."""
     net = model.inference_net
     z = torch.cat([net(x[i:i + 64], m[i:i + 64]).float() for i in range(0, len(x), 64)])
     return z[m & (x[..., 6] > 0.5)]
+
+
+def smallest_scale(untouched_logits: torch.Tensor, reference_share: float) -> tuple[float, float]:
+    """The first scale of 1.00, 1.05, ... 3.00 at which as large a share of ``untouched_logits`` as
+    ``reference_share`` reaches p >= ``CONFIDENCE``, and that share."""
+    for scale in np.round(np.arange(1.0, 3.0001, 0.05), 2):
+        share = float((torch.sigmoid(untouched_logits * scale) >= CONFIDENCE).float().mean())
+        if share >= reference_share:
+            break
+    return float(scale), share
+
+
+def scaled_model(model: LearnedContact, scale: float, card: dict) -> LearnedContact:
+    """``model`` with its logits x ``scale`` (the head's last layer) and its threshold moved with them."""
+    net = build_net(model.config)
+    net.load_state_dict(model.net.state_dict())
+    last = net.head[-1]  # the head's last linear layer gives the logit
+    last.weight.data *= scale
+    last.bias.data *= scale
+    threshold = 1 / (1 + math.exp(-scale * math.log(model.threshold / (1 - model.threshold))))
+    return LearnedContact(net, dataclasses.replace(model.config, threshold=threshold), {**card, "threshold": threshold})
 
 
 def main():
@@ -48,24 +69,14 @@ def main():
     x, y, m = _arrays(dataset, "val", model.config)
     untouched = ~(y[m & (x[..., 6] > 0.5)] > 0.5)
     wrong = float((torch.sigmoid(scored_logits(reference, x, m))[untouched] >= CONFIDENCE).float().mean())
-    logits = scored_logits(model, x, m)[untouched]
-    for scale in np.round(np.arange(1.0, 3.0001, 0.05), 2):
-        share = float((torch.sigmoid(logits * scale) >= CONFIDENCE).float().mean())
-        if share >= wrong:
-            break
+    scale, share = smallest_scale(scored_logits(model, x, m)[untouched], wrong)
     print(f"untouched points at p >= {CONFIDENCE}: reference {wrong:.5f}, model x {scale:.2f} {share:.5f}")
-    net = build_net(model.config)
-    net.load_state_dict(model.net.state_dict())
-    last = net.head[-1]  # the head's last linear layer gives the logit
-    last.weight.data *= scale
-    last.bias.data *= scale
-    threshold = 1 / (1 + math.exp(-scale * math.log(model.threshold / (1 - model.threshold))))
-    card = {**model.card, "threshold": threshold,
-            "logit_scale": {"scale": float(scale), "like": str(args.like), "confidence": CONFIDENCE,
-                            "untouched_share": {"reference": wrong, "scaled": share},
-                            "threshold_before": model.threshold}}
-    LearnedContact(net, dataclasses.replace(model.config, threshold=threshold), card).save(args.out, card)
-    print(f"logits x {scale:.2f}, threshold {model.threshold:.4f} -> {threshold:.4f}; written to {args.out}")
+    card = {**model.card, "logit_scale": {"scale": scale, "like": str(args.like), "confidence": CONFIDENCE,
+                                          "untouched_share": {"reference": wrong, "scaled": share},
+                                          "threshold_before": model.threshold}}
+    scaled = scaled_model(model, scale, card)
+    scaled.save(args.out, scaled.card)
+    print(f"logits x {scale:.2f}, threshold {model.threshold:.4f} -> {scaled.threshold:.4f}; written to {args.out}")
 
 
 if __name__ == "__main__":

@@ -443,6 +443,32 @@ def test_distillation_targets_average_the_teachers_and_each_patchs_mirror_image(
     assert (views[0] - views[1])[m].abs().max() > 1e-3
 
 
+def test_match_confidence_finds_the_reference_share_and_keeps_every_point_on_its_side():
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("match_confidence",
+                                                  Path(__file__).parents[1] / "data" / "match_confidence.py")
+    script = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(script)
+    logits = torch.randn(20000, generator=torch.Generator().manual_seed(0)) * 2
+    reference = float((torch.sigmoid(1.5 * logits) >= 0.9).float().mean())  # the same model, 1.5x as sure
+    scale, share = script.smallest_scale(logits, reference)
+    assert scale == 1.5 and share == reference
+    assert script.smallest_scale(logits, 0.0) == (1.0, float((torch.sigmoid(logits) >= 0.9).float().mean()))
+    config = NetConfig(threshold=0.4)
+    model = LearnedContact(build_net(config, seed=3), config, bf16=False)
+    scaled = script.scaled_model(model, 1.5, {"note": "x"})
+    features, mask = torch.randn(4, 300, 7) * 0.03, torch.ones(4, 300, dtype=torch.bool)
+    features[..., 6] = 1.0
+    with torch.no_grad():
+        before, after = model.inference_net(features, mask), scaled.inference_net(features, mask)
+    assert torch.allclose(after, 1.5 * before, atol=1e-5) and before.std() > 1e-3
+    assert scaled.threshold == pytest.approx(1 / (1 + np.exp(-1.5 * np.log(0.4 / 0.6)))) and scaled.card["note"] == "x"
+    # The threshold moves with the logits: every point stays on its side of it.
+    assert torch.equal(torch.sigmoid(after) >= scaled.threshold, torch.sigmoid(before) >= model.threshold)
+    assert model.threshold == 0.4  # the model scaled is left as it was
+
+
 def test_train_cli_distils_a_teacher_and_refuses_one_it_cannot_read(tiny_dataset, tmp_path, capsys):
     LearnedContact(build_net(NetConfig(), seed=3), NetConfig()).save(tmp_path / "teacher", {})
     pointnet = NetConfig(backbone="pointnet")
