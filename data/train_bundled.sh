@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Trains the bundled local model (height-map U-Net, on the largest dataset contact_v5) and the paper
 # baseline (Qi et al.'s PointNet, on the same data; kept in data/candidates/paper_qi_v5), and the
-# distilled candidate of the bundled model (data/candidates/hm_v5_distilled, BENCHMARKS.md), as recorded in src/sponge/model/weights/local/card.json, the candidates' cards and BENCHMARKS.md.
+# distilled candidate of the bundled model (data/candidates/hm_v5_distilled), as recorded in
+# src/sponge/model/weights/local/card.json, the candidates' cards and BENCHMARKS.md.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 mkdir -p out/models

@@ -174,7 +174,7 @@ def default_learning_rate(arch: str, paper_net: str = "qi") -> float:
 def train(data: str | Path, arch: str = "local", out: str | Path = "model", epochs: int = 60, batch: int = 32,
           lr: float | None = None, patience: int = 10, seed: int = 0, max_minutes: float | None = None,
           log=print, command: list[str] | None = None, init: str | Path | None = None,
-          backbone: str = "heightmap", symmetry: str = "average", teacher=None,
+          backbone: str = "heightmap", symmetry: str = "average", teacher: str | Path | list | None = None,
           teacher_weight: float = 0.5, drop_points: float = 0.0, paper_net: str = "qi") -> LearnedContact:
     """Train, keep the epoch with the best validation F1, tune the threshold on validation, save.
 
